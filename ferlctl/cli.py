@@ -1,0 +1,123 @@
+"""The ferlctl command line: one thin command per stage; heavy imports happen inside the commands."""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from ferlctl import __version__
+from ferlctl.errors import FerlError
+
+app = typer.Typer(
+    name="ferlctl",
+    help="Feature Expansive Reward Learning from recorded robot sessions: recordings -> traces -> "
+    "raw states -> learned features -> evaluation reports.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    rich_markup_mode="rich",
+)
+kinematics_app = typer.Typer(help="Check robot models against recorded frames.", no_args_is_help=True)
+simulate_app = typer.Typer(help="Simulated teachers for robot-free runs.", no_args_is_help=True)
+app.add_typer(kinematics_app, name="kinematics")
+app.add_typer(simulate_app, name="simulate")
+console = Console(stderr=True)
+out = Console()
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"ferlctl {__version__}")
+        raise typer.Exit
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """ferlctl: FERL (Bobu et al., HRI 2021) as a command-line pipeline."""
+
+
+class Format(str, Enum):
+    """Recording container kinds."""
+
+    ros1 = "ros1"
+    ros2 = "ros2"
+    mcap = "mcap"
+
+
+class Units(str, Enum):
+    """Joint angle units in a recording."""
+
+    auto = "auto"
+    deg = "deg"
+    rad = "rad"
+
+
+class TimeBasis(str, Enum):
+    """Which timestamp segmentation uses."""
+
+    log = "log"
+    header = "header"
+
+
+class Kind(str, Enum):
+    """What a recording holds."""
+
+    traces = "traces"
+    demos = "demos"
+
+
+class Order(str, Enum):
+    """Direction in which feature traces were taught."""
+
+    increasing = "increasing"
+    decreasing = "decreasing"
+
+
+def _csv_list(text: str | None) -> list[str] | None:
+    return [p.strip() for p in text.split(",") if p.strip()] if text else None
+
+
+@app.command()
+def ingest(
+    inputs: Annotated[list[Path], typer.Argument(help="ROS1 .bag files, rosbag2 directories, .mcap files, or folders of them (one trace per file).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Traces Parquet file to write.")],
+    fmt: Annotated[Format | None, typer.Option("--format", help="Force the container format (default: detected).")] = None,
+    topic: Annotated[str | None, typer.Option(help="Joint topic (default: the only joint-like topic).")] = None,
+    joints: Annotated[str | None, typer.Option(help="Comma-separated joint names to keep, in this order.")] = None,
+    fields: Annotated[str | None, typer.Option(help="Numeric fields read as joints, e.g. 'joint1=j2s7s300_joint_1,...'.")] = None,
+    units: Annotated[Units, typer.Option(help="Angle units; auto trusts only types that say so.")] = Units.auto,
+    time: Annotated[TimeBasis, typer.Option(help="Timestamp used for segmentation: log (record) or header stamp.")] = TimeBasis.log,
+    annotations: Annotated[str | None, typer.Option(help="std_msgs/String topic of trace_start/trace_end JSON events (default: a */annotations topic if present).")] = None,
+    segments: Annotated[Path | None, typer.Option(help="CSV trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,_y,_z] (inclusive).")] = None,
+    trim: Annotated[float, typer.Option(help="Drop end samples whose joint-space step is below this (rad); 0 disables.")] = 1e-3,
+    kind: Annotated[Kind, typer.Option(help="Feature traces or task demonstrations.")] = Kind.traces,
+    order: Annotated[Order, typer.Option(help="Feature value along a trace: increasing (low->high, as in the public FERL data) or decreasing (the paper's prose).")] = Order.increasing,
+    scene: Annotated[Path | None, typer.Option(help="Scene YAML with named objects (xyz).")] = None,
+    salvage: Annotated[bool, typer.Option(help="Read a truncated recording as far as it is intact.")] = False,
+) -> None:
+    """Turn ROS1/ROS2 bags and MCAP files into a Parquet traces dataset."""
+    from ferlctl.commands import ingest_command
+
+    ingest_command(
+        inputs, output, fmt=fmt.value if fmt else None, topic=topic, joints=_csv_list(joints), fields=fields,
+        units=units.value, time=time.value, annotations=annotations, segments=segments, trim=trim,
+        kind=kind.value, order=order.value, scene=scene, salvage=salvage,
+    )
+
+
+def main() -> None:
+    """Console entry point: user errors become one line on stderr and a non-zero exit code."""
+    try:
+        app()  # standalone: usage errors exit 2 with click's message
+    except FerlError as err:
+        console.print(f"[bold red]error:[/] {err}", highlight=False, soft_wrap=True)
+        sys.exit(err.exit_code)

@@ -1,0 +1,232 @@
+"""The ingest stage: recordings -> one Parquet table of joint states, one row per state."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+
+from ferlctl.errors import RecordingError, UsageError
+from ferlctl.recordings import segment as seg
+from ferlctl.recordings.joints import FieldSpec, extract_joints, is_joint_topic
+from ferlctl.recordings.sources import Recording, expand_inputs, open_recording
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from pathlib import Path
+
+    from ferlctl.recordings.joints import JointSamples
+    from ferlctl.scene import Scene
+
+STRING_TYPE = "std_msgs/msg/String"
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class IngestOptions:
+    """Everything that shapes an ingest besides the input paths (recorded in the provenance)."""
+
+    fmt: str | None = None
+    topic: str | None = None
+    joints: list[str] | None = None
+    fields: list[FieldSpec] | None = None
+    units: str = "auto"
+    time: str = "log"
+    annotations: str | None = None
+    segments: Path | None = None
+    trim: float = 1e-3
+    kind: str = "traces"
+    order: str = "increasing"
+    scene: Scene | None = None
+    salvage: bool = False
+
+    def parameters(self) -> dict[str, Any]:
+        """JSON-ready parameters for provenance."""
+        params = asdict(self)
+        params["segments"] = str(self.segments) if self.segments else None
+        params["scene"] = self.scene.source if self.scene else None
+        params["fields"] = [f"{f.source}={f.name}" for f in self.fields] if self.fields else None
+        return params
+
+
+@dataclass
+class IngestResult:
+    """The rows, dataset facts, per-trace facts and notes (salvage reports, choices made)."""
+
+    table: pa.Table
+    dataset: dict[str, Any]
+    traces: list[dict[str, Any]]
+    notes: list[str] = field(default_factory=list)
+
+
+def _pick_topic(recording: Recording, options: IngestOptions) -> str:
+    if options.topic is not None:
+        if options.topic not in recording.topics:
+            listed = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(recording.topics.items()))
+            msg = f"{recording.path}: no topic {options.topic}; it has {listed or 'no topics'}"
+            raise RecordingError(msg)
+        return options.topic
+    candidates = sorted(t for t, info in recording.topics.items() if is_joint_topic(info))
+    if len(candidates) == 1:
+        return candidates[0]
+    if not candidates:
+        listed = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(recording.topics.items()))
+        msg = f"{recording.path}: no joint-state topic found; pass --topic (and --fields) among: {listed}"
+    else:
+        msg = f"{recording.path}: several joint topics, pick one with --topic: {', '.join(candidates)}"
+    raise UsageError(msg)
+
+
+def _annotation_topic(recording: Recording, options: IngestOptions) -> str | None:
+    if options.segments is not None:
+        return None
+    if options.annotations is not None:
+        if options.annotations not in recording.topics:
+            msg = f"{recording.path}: no annotation topic {options.annotations}"
+            raise RecordingError(msg)
+        return options.annotations
+    found = [t for t, i in recording.topics.items() if i.msgtype == STRING_TYPE and t.endswith("/annotations")]
+    return found[0] if len(found) == 1 else None
+
+
+def _check_times(times: np.ndarray, where: str, basis: str) -> None:
+    steps = np.diff(times)
+    if (steps <= 0).any():
+        i = int(np.flatnonzero(steps <= 0)[0]) + 1
+        problem = "duplicated" if steps[i - 1] == 0 else "out of order"
+        msg = f"{where}: {basis} timestamps {problem} at message {i} ({int(times[i - 1])} then {int(times[i])} ns)"
+        raise RecordingError(msg)
+
+
+def _segments(recording: Recording, samples: JointSamples, times: np.ndarray, options: IngestOptions,
+              annotation: str | None, data: dict[str, Any]) -> list[seg.Segment]:
+    where = str(recording.path)
+    if options.segments is not None:
+        return seg.from_csv(options.segments, times)
+    if annotation is not None:
+        topic = data[annotation]
+        events = [(int(t), str(topic.decode_one(raw).data)) for t, raw in zip(topic.log_times, topic.raws, strict=True)]
+        return seg.from_annotations(events, times, where)
+    return seg.whole_recording(times)
+
+
+def ingest(
+    inputs: list[Path],
+    options: IngestOptions,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> IngestResult:
+    """Read, segment, trim and validate every recording; raise a FerlError on any bad input."""
+    recordings = expand_inputs(inputs)
+    if options.segments is not None and len(recordings) > 1:
+        msg = f"--segments {options.segments} describes one recording, but {len(recordings)} were given"
+        raise UsageError(msg)
+    columns: dict[str, list[np.ndarray]] = {"trace": [], "step": [], "log_time_ns": [], "header_time_ns": []}
+    joint_rows: list[np.ndarray] = []
+    traces: list[dict[str, Any]] = []
+    notes: list[str] = []
+    names: list[str] | None = None
+    topics_used: set[tuple[str, str]] = set()
+    have_header = True
+    for index, path in enumerate(recordings):
+        recording = open_recording(path, options.fmt, salvage=options.salvage)
+        notes.extend(recording.notes)
+        topic = _pick_topic(recording, options)
+        annotation = _annotation_topic(recording, options)
+        wanted = [topic] + ([annotation] if annotation else [])
+        total = sum(recording.topics[t].count for t in wanted)
+        if progress is not None:
+            progress(path.name, 0, total)
+        data = recording.read(wanted, (lambda n: progress(path.name, n, total)) if progress else None)
+        samples = extract_joints(data[topic], path, fields=options.fields, units=options.units)
+        topics_used.add((topic, data[topic].info.msgtype))
+        if options.time == "header":
+            if samples.header_times is None:
+                msg = f"{path}: {topic} messages carry no header stamp; use --time log"
+                raise UsageError(msg)
+            times = samples.header_times
+        else:
+            times = samples.log_times
+        _check_times(times, f"{path}: {topic}", options.time)
+        have_header = have_header and samples.header_times is not None
+        selected = _select_joints(samples, options.joints, path)
+        if names is None:
+            names = [samples.names[i] for i in selected]
+        elif names != [samples.names[i] for i in selected]:
+            msg = f"{path}: joints {[samples.names[i] for i in selected]} differ from the first recording's {names}"
+            raise RecordingError(msg)
+        for segment in _segments(recording, samples, times, options, annotation, data):
+            q = samples.positions[segment.start : segment.stop][:, selected]
+            lead, trail = seg.trim_stationary(q, options.trim)
+            keep = slice(segment.start + lead, segment.stop - trail)
+            count = keep.stop - keep.start
+            where = f"{path}: trace {segment.source_trace}"
+            if count < 2:
+                msg = f"{where} has a single state{' after trimming' if lead or trail else ''}; a trace needs two"
+                raise RecordingError(msg)
+            trace_id = len(traces)
+            columns["trace"].append(np.full(count, trace_id, dtype=np.int32))
+            columns["step"].append(np.arange(count, dtype=np.int32))
+            columns["log_time_ns"].append(samples.log_times[keep])
+            columns["header_time_ns"].append(
+                samples.header_times[keep] if samples.header_times is not None else np.zeros(count, np.int64)
+            )
+            joint_rows.append(samples.positions[keep][:, selected])
+            objects = {**(options.scene.objects if options.scene else {}), **segment.objects}
+            traces.append(
+                {
+                    "trace": trace_id,
+                    "source": str(path),
+                    "source_index": index,
+                    "source_trace": segment.source_trace,
+                    "states": count,
+                    "start_ns": int(times[keep.start]),
+                    "end_ns": int(times[keep.stop - 1]),
+                    "duration_s": float(times[keep.stop - 1] - times[keep.start]) / 1e9,
+                    "start_label": segment.start_label,
+                    "end_label": segment.end_label,
+                    "trimmed_start": lead,
+                    "trimmed_end": trail,
+                    "objects": {k: list(v) for k, v in objects.items()},
+                }
+            )
+    assert names is not None
+    table = _table(columns, joint_rows, names, have_header=have_header)
+    dataset = {
+        "schema": "ferlctl.traces",
+        "schema_version": SCHEMA_VERSION,
+        "kind": options.kind,
+        "order": options.order,
+        "joints": names,
+        "units": "rad",
+        "time_basis": options.time,
+        "topics": sorted(f"{t} ({m})" for t, m in topics_used),
+        "trim_threshold_rad": options.trim,
+        "trace_count": len(traces),
+        "state_count": table.num_rows,
+    }
+    return IngestResult(table, dataset, traces, notes)
+
+
+def _select_joints(samples: JointSamples, joints: list[str] | None, path: Path) -> list[int]:
+    if joints is None:
+        return list(range(len(samples.names)))
+    missing = [j for j in joints if j not in samples.names]
+    if missing:
+        msg = f"{path}: joint(s) {', '.join(missing)} not recorded (it has {', '.join(samples.names)})"
+        raise RecordingError(msg)
+    return [samples.names.index(j) for j in joints]
+
+
+def _table(columns: dict[str, list[np.ndarray]], joint_rows: list[np.ndarray], names: list[str],
+           *, have_header: bool) -> pa.Table:
+    arrays: dict[str, pa.Array] = {
+        key: pa.array(np.concatenate(parts)) for key, parts in columns.items() if key != "header_time_ns"
+    }
+    header = np.concatenate(columns["header_time_ns"])
+    arrays["header_time_ns"] = pa.array(header, mask=np.full(len(header), not have_header))
+    positions = np.concatenate(joint_rows)
+    for j, name in enumerate(names):
+        arrays[name] = pa.array(positions[:, j])
+    return pa.table(arrays)

@@ -1,0 +1,208 @@
+"""Joint positions out of joint-state-like messages: JointState by joint name, other types by field."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ferlctl.errors import RecordingError, UsageError
+from ferlctl.recordings.decode import LayoutError, decode_bulk
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from ferlctl.recordings.sources import TopicData, TopicInfo
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+#: Driver message types known to carry joint angles in degrees, with their default fields.
+DEGREE_TYPES: dict[str, tuple[str, ...]] = {
+    "kinova_msgs/msg/JointAngles": tuple(f"joint{i}" for i in range(1, 8)),
+}
+_DRIVER_NAMESPACE = re.compile(r"^/(?P<robot>[A-Za-z0-9]+)_driver/")
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """A numeric message field read as one joint: ``source`` path in the message, joint ``name``."""
+
+    source: str
+    name: str
+
+    @classmethod
+    def parse(cls, text: str) -> list[FieldSpec]:
+        """Parse ``joint1=j2s7s300_joint_1,joint2,...`` (a bare field keeps its own name)."""
+        specs = []
+        for item in filter(None, (part.strip() for part in text.split(","))):
+            source, _, name = item.partition("=")
+            specs.append(cls(source.strip(), (name or source).strip()))
+        if not specs:
+            msg = "--fields: no field names given"
+            raise UsageError(msg)
+        return specs
+
+
+@dataclass
+class JointSamples:
+    """Joint positions in radians, one row per message, with log and (when present) header times."""
+
+    names: list[str]
+    positions: np.ndarray
+    log_times: np.ndarray
+    header_times: np.ndarray | None
+    units_from: str
+
+
+def is_joint_topic(info: TopicInfo) -> bool:
+    """Whether a topic can be read as joint positions without being told which fields."""
+    return info.msgtype == JOINT_STATE or info.msgtype in DEGREE_TYPES
+
+
+def default_fields(info: TopicInfo) -> list[FieldSpec]:
+    """Fields of a known driver type, named as that robot's joints (``<robot>_joint_<i>``)."""
+    match = _DRIVER_NAMESPACE.match(info.topic)
+    fields = DEGREE_TYPES[info.msgtype]
+    if match:
+        robot = match["robot"]
+        return [FieldSpec(f, f"{robot}_joint_{i}") for i, f in enumerate(fields, start=1)]
+    return [FieldSpec(f, f) for f in fields]
+
+
+def resolve_units(info: TopicInfo, units: str, path: Path) -> str:
+    """deg or rad: explicit, or inferred only where the message type says so."""
+    if units != "auto":
+        return units
+    if info.msgtype == JOINT_STATE:
+        return "rad"
+    if info.msgtype in DEGREE_TYPES:
+        return "deg"
+    msg = f"{path}: cannot tell the units of {info.msgtype} on {info.topic}; pass --units deg or --units rad"
+    raise UsageError(msg)
+
+
+def extract_joints(
+    data: TopicData, path: Path, *, fields: list[FieldSpec] | None, units: str
+) -> JointSamples:
+    """All joint columns of a topic, converted to radians; raises on unreadable or non-finite data."""
+    info = data.info
+    unit = resolve_units(info, units, path)
+    if info.msgtype != JOINT_STATE and fields is None:
+        if info.msgtype not in DEGREE_TYPES:
+            msg = f"{path}: {info.topic} is {info.msgtype}; name its numeric fields with --fields"
+            raise UsageError(msg)
+        fields = default_fields(info)
+    if info.encoding == "json":
+        names, positions, header = _extract_json(data, path, fields)
+    else:
+        names, positions, header = _extract_binary(data, path, fields)
+    if unit == "deg":
+        positions = np.radians(positions)
+    bad = ~np.isfinite(positions)
+    if bad.any():
+        row, col = (int(v) for v in np.argwhere(bad)[0])
+        msg = (
+            f"{path}: {info.topic} message {row} (t={int(data.log_times[row])} ns) has a non-finite "
+            f"value for joint {names[col]}"
+        )
+        raise RecordingError(msg)
+    return JointSamples(names, positions, data.log_times, header, f"{unit} ({info.msgtype})")
+
+
+def _extract_binary(
+    data: TopicData, path: Path, fields: list[FieldSpec] | None
+) -> tuple[list[str], np.ndarray, np.ndarray | None]:
+    info = data.info
+    assert data.typestore is not None
+    try:
+        groups = decode_bulk(data.typestore, info.msgtype, data.raws, info.encoding)
+    except LayoutError as err:
+        msg = f"{path}: {info.topic}: {err} (corrupt message or wrong type {info.msgtype})"
+        raise RecordingError(msg) from None
+    count = len(data.raws)
+    names: list[str] | None = None
+    positions = np.empty((0, 0))
+    header: np.ndarray | None = np.empty(count, dtype=np.int64)
+    for group in groups:
+        if fields is None:
+            group_names = [group.layout.strings[f"name[{i}]"] for i in range(group.layout.sequence_lengths["name"])]
+            if names is None:
+                names = group_names
+                positions = np.empty((count, len(names)))
+            npos = group.layout.leaves["position"].count
+            if npos != len(group_names):
+                first = int(group.indices[0])
+                msg = f"{path}: {info.topic} message {first} has {len(group_names)} names but {npos} positions"
+                raise RecordingError(msg)
+            missing = [n for n in names if n not in group_names]
+            if missing:
+                msg = (
+                    f"{path}: {info.topic} message {int(group.indices[0])} lacks joint(s) {', '.join(missing)} "
+                    f"(it has {', '.join(group_names)})"
+                )
+                raise RecordingError(msg)
+            columns = [group_names.index(n) for n in names]
+            positions[group.indices] = group.values("position")[:, columns]
+        else:
+            if names is None:
+                names = [f.name for f in fields]
+                positions = np.empty((count, len(names)))
+            absent = [f.source for f in fields if f.source not in group.layout.leaves]
+            if absent:
+                known = ", ".join(p for p, leaf in group.layout.leaves.items() if leaf.count == 1)
+                msg = f"{path}: {info.msgtype} has no numeric field(s) {', '.join(absent)} (it has {known})"
+                raise UsageError(msg)
+            positions[group.indices] = np.column_stack([group.values(f.source) for f in fields])
+        if header is not None and "header.stamp.sec" in group.layout.leaves:
+            header[group.indices] = group.integers("header.stamp.sec") * 1_000_000_000 + group.integers(
+                "header.stamp.nanosec"
+            )
+        else:
+            header = None
+    if names is None:
+        msg = f"{path}: {info.topic} holds no messages"
+        raise RecordingError(msg)
+    return names, positions, header
+
+
+def _json_path(message: dict[str, Any], dotted: str) -> Any:
+    value: Any = message
+    for part in dotted.split("."):
+        value = value[part]
+    return value
+
+
+def _extract_json(
+    data: TopicData, path: Path, fields: list[FieldSpec] | None
+) -> tuple[list[str], np.ndarray, np.ndarray | None]:
+    messages = [data.decode_one(raw) for raw in data.raws]
+    if not messages:
+        msg = f"{path}: {data.info.topic} holds no messages"
+        raise RecordingError(msg)
+    try:
+        if fields is None:
+            names = list(messages[0]["name"])
+            rows = []
+            for i, message in enumerate(messages):
+                lookup = dict(zip(message["name"], message["position"], strict=True))
+                if any(n not in lookup for n in names):
+                    missing = ", ".join(n for n in names if n not in lookup)
+                    msg = f"{path}: {data.info.topic} message {i} lacks joint(s) {missing}"
+                    raise RecordingError(msg)
+                rows.append([lookup[n] for n in names])
+        else:
+            names = [f.name for f in fields]
+            rows = [[_json_path(m, f.source) for f in fields] for m in messages]
+        positions = np.asarray(rows, dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as err:
+        msg = f"{path}: {data.info.topic}: JSON message lacks a needed field ({err})"
+        raise RecordingError(msg) from None
+    stamps = [m.get("header", {}).get("stamp") if isinstance(m.get("header"), dict) else None for m in messages]
+    header = None
+    if all(isinstance(s, dict) for s in stamps):
+        header = np.asarray(
+            [int(s["sec"]) * 1_000_000_000 + int(s.get("nanosec", s.get("nsec", 0))) for s in stamps],  # type: ignore[index,union-attr]
+            dtype=np.int64,
+        )
+    return names, positions, header
