@@ -117,9 +117,7 @@ def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tu
         msg = f"{path}: not a readable Parquet {kind} ({err})"
         raise ArtefactError(msg) from None
     raw = table.schema.metadata or {}
-    meta = {
-        k.decode()[len("ferlctl.") :]: json.loads(v) for k, v in raw.items() if k.startswith(b"ferlctl.")
-    }
+    meta = {k.decode()[len("ferlctl.") :]: json.loads(v) for k, v in raw.items() if k.startswith(b"ferlctl.")}
     missing = [k for k in required_keys if k not in meta]
     if missing:
         msg = f"{path}: not a ferlctl {kind} (metadata lacks {', '.join(missing)})"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -45,7 +45,7 @@ def _root(
     """ferlctl: FERL (Bobu et al., HRI 2021) as a command-line pipeline."""
 
 
-class Format(str, Enum):
+class Format(StrEnum):
     """Recording container kinds."""
 
     ros1 = "ros1"
@@ -53,7 +53,7 @@ class Format(str, Enum):
     mcap = "mcap"
 
 
-class Units(str, Enum):
+class Units(StrEnum):
     """Joint angle units in a recording."""
 
     auto = "auto"
@@ -61,21 +61,21 @@ class Units(str, Enum):
     rad = "rad"
 
 
-class TimeBasis(str, Enum):
+class TimeBasis(StrEnum):
     """Which timestamp segmentation uses."""
 
     log = "log"
     header = "header"
 
 
-class Kind(str, Enum):
+class Kind(StrEnum):
     """What a recording holds."""
 
     traces = "traces"
     demos = "demos"
 
 
-class Order(str, Enum):
+class Order(StrEnum):
     """Direction in which feature traces were taught."""
 
     increasing = "increasing"
@@ -88,19 +88,46 @@ def _csv_list(text: str | None) -> list[str] | None:
 
 @app.command()
 def ingest(
-    inputs: Annotated[list[Path], typer.Argument(help="ROS1 .bag files, rosbag2 directories, .mcap files, or folders of them (one trace per file).")],
+    inputs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="ROS1 .bag files, rosbag2 directories, .mcap files, or folders of them (one trace per file)."
+        ),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Traces Parquet file to write.")],
-    fmt: Annotated[Format | None, typer.Option("--format", help="Force the container format (default: detected).")] = None,
+    fmt: Annotated[
+        Format | None, typer.Option("--format", help="Force the container format (default: detected).")
+    ] = None,
     topic: Annotated[str | None, typer.Option(help="Joint topic (default: the only joint-like topic).")] = None,
     joints: Annotated[str | None, typer.Option(help="Comma-separated joint names to keep, in this order.")] = None,
-    fields: Annotated[str | None, typer.Option(help="Numeric fields read as joints, e.g. 'joint1=j2s7s300_joint_1,...'.")] = None,
+    fields: Annotated[
+        str | None, typer.Option(help="Numeric fields read as joints, e.g. 'joint1=j2s7s300_joint_1,...'.")
+    ] = None,
     units: Annotated[Units, typer.Option(help="Angle units; auto trusts only types that say so.")] = Units.auto,
-    time: Annotated[TimeBasis, typer.Option(help="Timestamp used for segmentation: log (record) or header stamp.")] = TimeBasis.log,
-    annotations: Annotated[str | None, typer.Option(help="std_msgs/String topic of trace_start/trace_end JSON events (default: a */annotations topic if present).")] = None,
-    segments: Annotated[Path | None, typer.Option(help="CSV trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,_y,_z] (inclusive).")] = None,
-    trim: Annotated[float, typer.Option(help="Drop end samples whose joint-space step is below this (rad); 0 disables.")] = 1e-3,
+    time: Annotated[
+        TimeBasis, typer.Option(help="Timestamp used for segmentation: log (record) or header stamp.")
+    ] = TimeBasis.log,
+    annotations: Annotated[
+        str | None,
+        typer.Option(
+            help="std_msgs/String topic of trace_start/trace_end JSON events "
+            "(default: a */annotations topic if present)."
+        ),
+    ] = None,
+    segments: Annotated[
+        Path | None, typer.Option(help="CSV trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,_y,_z] (inclusive).")
+    ] = None,
+    trim: Annotated[
+        float, typer.Option(help="Drop end samples whose joint-space step is below this (rad); 0 disables.")
+    ] = 1e-3,
     kind: Annotated[Kind, typer.Option(help="Feature traces or task demonstrations.")] = Kind.traces,
-    order: Annotated[Order, typer.Option(help="Feature value along a trace: increasing (low->high, as in the public FERL data) or decreasing (the paper's prose).")] = Order.increasing,
+    order: Annotated[
+        Order,
+        typer.Option(
+            help="Feature value along a trace: increasing (low->high, as in the public FERL data) "
+            "or decreasing (high->low, the paper's prose)."
+        ),
+    ] = Order.increasing,
     scene: Annotated[Path | None, typer.Option(help="Scene YAML with named objects (xyz).")] = None,
     salvage: Annotated[bool, typer.Option(help="Read a truncated recording as far as it is intact.")] = False,
 ) -> None:
@@ -108,9 +135,21 @@ def ingest(
     from ferlctl.commands import ingest_command
 
     ingest_command(
-        inputs, output, fmt=fmt.value if fmt else None, topic=topic, joints=_csv_list(joints), fields=fields,
-        units=units.value, time=time.value, annotations=annotations, segments=segments, trim=trim,
-        kind=kind.value, order=order.value, scene=scene, salvage=salvage,
+        inputs,
+        output,
+        fmt=fmt.value if fmt else None,
+        topic=topic,
+        joints=_csv_list(joints),
+        fields=fields,
+        units=units.value,
+        time=time.value,
+        annotations=annotations,
+        segments=segments,
+        trim=trim,
+        kind=kind.value,
+        order=order.value,
+        scene=scene,
+        salvage=salvage,
     )
 
 

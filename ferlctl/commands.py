@@ -21,8 +21,13 @@ out = Console()
 def progress_bar(description: str) -> Iterator[Callable[[str, int, int], None]]:
     """A rich progress bar fed by ``update(label, advance, total)``; silent when not a terminal."""
     with Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        console=console, transient=True, disable=not console.is_terminal,
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
     ) as bar:
         task = bar.add_task(description, total=None)
 
@@ -35,8 +40,9 @@ def progress_bar(description: str) -> Iterator[Callable[[str, int, int], None]]:
         yield update
 
 
-def ingest_command(inputs: list[Path], output: Path, *, fields: str | None, scene: Path | None,
-                   **options: object) -> None:
+def ingest_command(
+    inputs: list[Path], output: Path, *, fields: str | None, scene: Path | None, **options: object
+) -> None:
     """Ingest recordings, write the traces artefact atomically and print a summary table."""
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.recordings.ingest import IngestOptions, ingest
@@ -66,8 +72,11 @@ def ingest_command(inputs: list[Path], output: Path, *, fields: str | None, scen
         summary.add_column(column, justify="right" if column != "source" else "left")
     for trace in result.traces:
         summary.add_row(
-            str(trace["trace"]), f"{trace['source'].rsplit('/', 1)[-1]}#{trace['source_trace']}",
-            str(trace["states"]), f"{trace['duration_s']:.1f}", f"{trace['trimmed_start']}+{trace['trimmed_end']}",
+            str(trace["trace"]),
+            f"{trace['source'].rsplit('/', 1)[-1]}#{trace['source_trace']}",
+            str(trace["states"]),
+            f"{trace['duration_s']:.1f}",
+            f"{trace['trimmed_start']}+{trace['trimmed_end']}",
         )
     out.print(summary)
     out.print(f"joints: {', '.join(result.dataset['joints'])}; order: {opts.order}; time: {opts.time}")

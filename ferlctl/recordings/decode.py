@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rosbags.interfaces import Nodetype
@@ -129,7 +129,8 @@ class _Walker:
 
     def message(self, msgtype: str, prefix: str = "") -> None:
         """Walk every field of ``msgtype`` starting at the current position."""
-        for name, (nodetype, args) in self.typestore.fielddefs[msgtype][1]:
+        fields: list[tuple[str, tuple[Nodetype, Any]]] = self.typestore.fielddefs[msgtype][1]  # type: ignore[assignment]
+        for name, (nodetype, args) in fields:
             path = prefix + name
             if nodetype == Nodetype.BASE:
                 typename = args[0]
@@ -192,9 +193,7 @@ def decode_bulk(
     groups: list[DecodedGroup] = []
     for size in np.unique(lengths):
         indices = np.flatnonzero(lengths == size)
-        rows = np.frombuffer(b"".join(raws[i] for i in indices), dtype=np.uint8).reshape(
-            len(indices), int(size)
-        )
+        rows = np.frombuffer(b"".join(raws[i] for i in indices.tolist()), dtype=np.uint8).reshape(len(indices), int(size))
         pending = np.arange(len(indices))
         while pending.size:
             first = int(pending[0])

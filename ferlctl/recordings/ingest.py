@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -87,7 +88,9 @@ def _annotation_topic(recording: Recording, options: IngestOptions) -> str | Non
             msg = f"{recording.path}: no annotation topic {options.annotations}"
             raise RecordingError(msg)
         return options.annotations
-    found = [t for t, i in recording.topics.items() if i.msgtype == STRING_TYPE and t.endswith("/annotations")]
+    found = [
+        t for t, i in recording.topics.items() if i.msgtype == STRING_TYPE and t.endswith("/annotations") and i.count
+    ]
     return found[0] if len(found) == 1 else None
 
 
@@ -100,15 +103,25 @@ def _check_times(times: np.ndarray, where: str, basis: str) -> None:
         raise RecordingError(msg)
 
 
-def _segments(recording: Recording, samples: JointSamples, times: np.ndarray, options: IngestOptions,
-              annotation: str | None, data: dict[str, Any]) -> list[seg.Segment]:
+def _segments(
+    recording: Recording,
+    samples: JointSamples,
+    times: np.ndarray,
+    options: IngestOptions,
+    annotation: str | None,
+    data: dict[str, Any],
+) -> list[seg.Segment]:
     where = str(recording.path)
     if options.segments is not None:
         return seg.from_csv(options.segments, times)
     if annotation is not None:
         topic = data[annotation]
-        events = [(int(t), str(topic.decode_one(raw).data)) for t, raw in zip(topic.log_times, topic.raws, strict=True)]
-        return seg.from_annotations(events, times, where)
+        decoded = (topic.decode_one(raw) for raw in topic.raws)
+        texts = [str(m["data"] if isinstance(m, dict) else m.data) for m in decoded]
+        events = [(int(t), text) for t, text in zip(topic.log_times, texts, strict=True)]
+        segments, cut_off = seg.from_annotations(events, times, where, truncated=bool(recording.notes))
+        recording.notes.extend(f"{recording.path.name}: trace {k} was cut off by the damage; dropped" for k in cut_off)
+        return segments
     return seg.whole_recording(times)
 
 
@@ -131,14 +144,14 @@ def ingest(
     have_header = True
     for index, path in enumerate(recordings):
         recording = open_recording(path, options.fmt, salvage=options.salvage)
-        notes.extend(recording.notes)
         topic = _pick_topic(recording, options)
         annotation = _annotation_topic(recording, options)
         wanted = [topic] + ([annotation] if annotation else [])
         total = sum(recording.topics[t].count for t in wanted)
         if progress is not None:
             progress(path.name, 0, total)
-        data = recording.read(wanted, (lambda n: progress(path.name, n, total)) if progress else None)
+        advance = functools.partial(_advance, progress, path.name, total) if progress else None
+        data = recording.read(wanted, advance)
         samples = extract_joints(data[topic], path, fields=options.fields, units=options.units)
         topics_used.add((topic, data[topic].info.msgtype))
         if options.time == "header":
@@ -156,7 +169,9 @@ def ingest(
         elif names != [samples.names[i] for i in selected]:
             msg = f"{path}: joints {[samples.names[i] for i in selected]} differ from the first recording's {names}"
             raise RecordingError(msg)
-        for segment in _segments(recording, samples, times, options, annotation, data):
+        segments = _segments(recording, samples, times, options, annotation, data)
+        notes.extend(recording.notes)
+        for segment in segments:
             q = samples.positions[segment.start : segment.stop][:, selected]
             lead, trail = seg.trim_stationary(q, options.trim)
             keep = slice(segment.start + lead, segment.stop - trail)
@@ -209,6 +224,10 @@ def ingest(
     return IngestResult(table, dataset, traces, notes)
 
 
+def _advance(progress: Callable[[str, int, int], None], label: str, total: int, count: int) -> None:
+    progress(label, count, total)
+
+
 def _select_joints(samples: JointSamples, joints: list[str] | None, path: Path) -> list[int]:
     if joints is None:
         return list(range(len(samples.names)))
@@ -219,8 +238,9 @@ def _select_joints(samples: JointSamples, joints: list[str] | None, path: Path) 
     return [samples.names.index(j) for j in joints]
 
 
-def _table(columns: dict[str, list[np.ndarray]], joint_rows: list[np.ndarray], names: list[str],
-           *, have_header: bool) -> pa.Table:
+def _table(
+    columns: dict[str, list[np.ndarray]], joint_rows: list[np.ndarray], names: list[str], *, have_header: bool
+) -> pa.Table:
     arrays: dict[str, pa.Array] = {
         key: pa.array(np.concatenate(parts)) for key, parts in columns.items() if key != "header_time_ns"
     }

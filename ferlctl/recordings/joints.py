@@ -82,9 +82,7 @@ def resolve_units(info: TopicInfo, units: str, path: Path) -> str:
     raise UsageError(msg)
 
 
-def extract_joints(
-    data: TopicData, path: Path, *, fields: list[FieldSpec] | None, units: str
-) -> JointSamples:
+def extract_joints(data: TopicData, path: Path, *, fields: list[FieldSpec] | None, units: str) -> JointSamples:
     """All joint columns of a topic, converted to radians; raises on unreadable or non-finite data."""
     info = data.info
     unit = resolve_units(info, units, path)

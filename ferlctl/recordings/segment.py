@@ -62,8 +62,13 @@ def whole_recording(times: np.ndarray) -> list[Segment]:
     return [Segment(0, 0, len(times))]
 
 
-def from_annotations(events: list[tuple[int, str]], times: np.ndarray, where: str) -> list[Segment]:
-    """Traces from ``{"event": "trace_start"|"trace_end", "trace": k}`` JSON events (log time, text)."""
+def from_annotations(
+    events: list[tuple[int, str]], times: np.ndarray, where: str, *, truncated: bool = False
+) -> tuple[list[Segment], list[int]]:
+    """Traces from ``{"event": "trace_start"|"trace_end", "trace": k}`` JSON events (log time, text).
+
+    In a salvaged (``truncated``) recording, traces whose end was cut off are dropped and listed.
+    """
     starts: dict[int, tuple[int, dict[str, object]]] = {}
     ends: dict[int, tuple[int, dict[str, object]]] = {}
     for stamp, text in events:
@@ -82,14 +87,19 @@ def from_annotations(events: list[tuple[int, str]], times: np.ndarray, where: st
             msg = f"{where}: trace {event['trace']} has two {event['event']} events"
             raise RecordingError(msg)
         book[event["trace"]] = (stamp, event)
+    cut_off = sorted(k for k in set(starts) - set(ends) if truncated)
+    for k in cut_off:
+        del starts[k]
     for trace in sorted(set(starts) ^ set(ends)):
         have, lack = ("start", "end") if trace in starts else ("end", "start")
-        msg = f"{where}: trace {trace} has a {have} without an {lack}" if lack == "end" else (
-            f"{where}: trace {trace} has an {have} without a {lack}"
+        msg = (
+            f"{where}: trace {trace} has a {have} without an {lack}"
+            if lack == "end"
+            else (f"{where}: trace {trace} has an {have} without a {lack}")
         )
         raise RecordingError(msg)
     if not starts:
-        msg = f"{where}: the annotations hold no trace_start/trace_end events"
+        msg = f"{where}: the annotations hold no complete trace_start/trace_end pair"
         raise RecordingError(msg)
     segments = []
     for trace in sorted(starts, key=lambda k: starts[k][0]):
@@ -107,7 +117,7 @@ def from_annotations(events: list[tuple[int, str]], times: np.ndarray, where: st
                 objects,
             )
         )
-    return segments
+    return segments, cut_off
 
 
 def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
@@ -141,8 +151,14 @@ def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
             where,
         )
         segments.append(
-            Segment(trace, lo, hi, _label(row.get("start_label"), "start_label", where),
-                    _label(row.get("end_label"), "end_label", where), objects)
+            Segment(
+                trace,
+                lo,
+                hi,
+                _label(row.get("start_label"), "start_label", where),
+                _label(row.get("end_label"), "end_label", where),
+                objects,
+            )
         )
     return segments
 

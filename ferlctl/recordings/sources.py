@@ -247,9 +247,7 @@ def _read_sqlite_storage(path: Path, topics: dict[str, TopicInfo], typestore: Ty
                 if name in topics:
                     times[name].append(timestamp)
                     raws[name].append(data)
-    return {
-        t: TopicData(info, typestore, np.asarray(times[t], dtype=np.int64), raws[t]) for t, info in topics.items()
-    }
+    return {t: TopicData(info, typestore, np.asarray(times[t], dtype=np.int64), raws[t]) for t, info in topics.items()}
 
 
 def _register_schema(typestore: Typestore, name: str, encoding: str, text: str) -> None:
@@ -302,7 +300,8 @@ def _scan_mcap(path: Path, files: list[Path], wanted: set[str] | None, *, salvag
             except (McapError, EOFError, struct.error, ValueError, KeyError, OSError) as err:
                 recovered = sum(counts.values())
                 if not salvage:
-                    msg = f"{file}: corrupt or truncated MCAP ({type(err).__name__}: {err}); pass --salvage to read its intact part"
+                    problem = f"{type(err).__name__}: {err}"
+                    msg = f"{file}: corrupt or truncated MCAP ({problem}); pass --salvage to read its intact part"
                     raise RecordingError(msg) from None
                 notes.append(f"{file.name}: truncated or corrupt; salvaged {recovered} messages before the damage")
     topics: dict[str, TopicInfo] = {}
@@ -392,7 +391,7 @@ class _Ros1Scan(_Reader):
         self.recovered = 0
         self._conn_topic: dict[int, str] = {}
         data = path.read_bytes()
-        self._walk(memoryview(data)[len(_ROS1_MAGIC) :], top=True)
+        self._walk(memoryview(data)[len(_ROS1_MAGIC) :])
 
     @staticmethod
     def _fields(header: memoryview) -> dict[str, bytes]:
@@ -406,7 +405,7 @@ class _Ros1Scan(_Reader):
             pos += 4 + size
         return fields
 
-    def _walk(self, buf: memoryview, *, top: bool) -> None:
+    def _walk(self, buf: memoryview) -> None:
         from rosbags.typesys import get_types_from_msg
 
         pos = 0
@@ -417,11 +416,13 @@ class _Ros1Scan(_Reader):
             header = self._fields(buf[pos + 4 : pos + 4 + hlen])
             (dlen,) = struct.unpack_from("<I", buf, pos + 4 + hlen)
             start = pos + 8 + hlen
+            op = header.get("op", b"\0")[0]
             if start + dlen > len(buf):
+                if op == 0x05 and header.get("compression", b"none") == b"none":
+                    self._walk(buf[start:])  # the cut chunk's complete records
                 return
             payload = buf[start : start + dlen]
             pos = start + dlen
-            op = header.get("op", b"\0")[0]
             if op == 0x05:
                 compression = header.get("compression", b"none").decode()
                 if compression == "bz2":
@@ -430,7 +431,7 @@ class _Ros1Scan(_Reader):
                     import lz4.frame
 
                     payload = memoryview(lz4.frame.decompress(payload))
-                self._walk(payload, top=False)
+                self._walk(payload)
             elif op == 0x07:
                 conn = struct.unpack("<I", header["conn"])[0]
                 info = self._fields(payload)

@@ -1,0 +1,179 @@
+"""Writing joint trajectories as real recordings (ROS1 bag, rosbag2, MCAP) with rosbags and mcap.
+
+Used by the simulated teacher, the embedded example and the tests, so that generated data goes
+through exactly the reader path real recordings take. The timeline mimics a person teaching:
+each trace is preceded and followed by stationary holds, and annotations mark its recorded ends.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from rosbags.typesys.store import Typestore
+
+JOINT_ANGLES_DEF = "\n".join(f"float32 joint{i}" for i in range(1, 8)) + "\n"
+DEFAULT_TOPIC = "/joint_states"
+ANNOTATION_TOPIC = "/ferl/annotations"
+
+
+@dataclass
+class Session:
+    """Traces to record: (n_i, J) radian arrays, joint names, optional labels/objects per trace."""
+
+    traces: list[np.ndarray]
+    joint_names: list[str]
+    rate_hz: float = 10.0
+    start_ns: int = 1_600_000_000_000_000_000
+    hold: int = 10
+    start_labels: list[float | None] = field(default_factory=list)
+    end_labels: list[float | None] = field(default_factory=list)
+    objects: list[dict[str, list[float]] | None] = field(default_factory=list)
+
+    def timeline(self) -> tuple[np.ndarray, np.ndarray, list[tuple[int, str]]]:
+        """Message times (ns), positions (M, J) and annotation events (time, JSON text)."""
+        step = round(1e9 / self.rate_hz)
+        rows: list[np.ndarray] = []
+        events: list[tuple[int, str]] = []
+        count = 0
+        for k, trace in enumerate(self.traces):
+            held = np.concatenate([np.repeat(trace[:1], self.hold, 0), trace, np.repeat(trace[-1:], self.hold, 0)])
+            first, last = count + self.hold, count + self.hold + len(trace) - 1
+            start: dict[str, Any] = {"event": "trace_start", "trace": k}
+            end: dict[str, Any] = {"event": "trace_end", "trace": k}
+            if k < len(self.start_labels) and self.start_labels[k] is not None:
+                start["start_label"] = self.start_labels[k]
+            if k < len(self.end_labels) and self.end_labels[k] is not None:
+                end["end_label"] = self.end_labels[k]
+            if k < len(self.objects) and self.objects[k]:
+                start["objects"] = self.objects[k]
+            events += [
+                (self.start_ns + first * step, json.dumps(start)),
+                (self.start_ns + last * step, json.dumps(end)),
+            ]
+            rows.append(held)
+            count += len(held)
+        times = self.start_ns + step * np.arange(count, dtype=np.int64)
+        return times, np.concatenate(rows), events
+
+
+def _typestore() -> Typestore:
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(JOINT_ANGLES_DEF, "kinova_msgs/msg/JointAngles"))
+    return store
+
+
+def _joint_state(store: Typestore, names: list[str], position: np.ndarray, stamp: int) -> Any:
+    types = store.types
+    header = types["std_msgs/msg/Header"](
+        stamp=types["builtin_interfaces/msg/Time"](sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+        frame_id="",
+    )
+    return types["sensor_msgs/msg/JointState"](
+        header=header,
+        name=list(names),
+        position=np.asarray(position, dtype=np.float64),
+        velocity=np.empty(0),
+        effort=np.empty(0),
+    )
+
+
+def _string(store: Typestore, text: str) -> Any:
+    return store.types["std_msgs/msg/String"](data=text)
+
+
+def write_ros1(
+    path: Path, session: Session, *, topic: str = DEFAULT_TOPIC, joint_angles: bool = False, annotations: bool = True
+) -> None:
+    """A ROS1 bag of JointState (radians) or, with ``joint_angles``, Kinova JointAngles (degrees)."""
+    from rosbags.rosbag1 import Writer
+
+    store = _typestore()
+    times, positions, events = session.timeline()
+    msgtype = "kinova_msgs/msg/JointAngles" if joint_angles else "sensor_msgs/msg/JointState"
+    with Writer(path) as writer:
+        conn = writer.add_connection(topic, msgtype, typestore=store)
+        notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
+        pending = sorted(events) if annotations else []
+        for stamp, q in zip(times.tolist(), positions, strict=True):
+            while pending and pending[0][0] <= stamp and notes is not None:
+                at, text = pending.pop(0)
+                writer.write(notes, at, store.serialize_ros1(_string(store, text), "std_msgs/msg/String"))
+            if joint_angles:
+                degrees = np.degrees(q).astype(np.float32)
+                msg = store.types[msgtype](**{f"joint{i + 1}": float(v) for i, v in enumerate(degrees)})
+            else:
+                msg = _joint_state(store, session.joint_names, q, stamp)
+            writer.write(conn, stamp, store.serialize_ros1(msg, msgtype))
+
+
+def write_rosbag2(
+    path: Path, session: Session, *, storage: str = "mcap", topic: str = DEFAULT_TOPIC, annotations: bool = True
+) -> None:
+    """A rosbag2 directory (mcap or sqlite3 storage) of JointState plus annotation events."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = _typestore()
+    times, positions, events = session.timeline()
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conn = writer.add_connection(topic, "sensor_msgs/msg/JointState", typestore=store)
+        notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
+        pending = sorted(events) if annotations else []
+        for stamp, q in zip(times.tolist(), positions, strict=True):
+            while pending and pending[0][0] <= stamp and notes is not None:
+                at, text = pending.pop(0)
+                writer.write(notes, at, store.serialize_cdr(_string(store, text), "std_msgs/msg/String"))
+            msg = _joint_state(store, session.joint_names, q, stamp)
+            writer.write(conn, stamp, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+
+def write_mcap(
+    path: Path, session: Session, *, encoding: str = "cdr", topic: str = DEFAULT_TOPIC, annotations: bool = True
+) -> None:
+    """A plain MCAP file (ros2 profile; CDR with ros2msg schemas, or JSON with JSON schemas)."""
+    from mcap.writer import Writer
+
+    store = _typestore()
+    times, positions, events = session.timeline()
+    with path.open("wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2" if encoding == "cdr" else "", library="ferlctl")
+        if encoding == "cdr":
+            js_text, _ = store.generate_msgdef("sensor_msgs/msg/JointState", ros_version=2)
+            st_text, _ = store.generate_msgdef("std_msgs/msg/String", ros_version=2)
+            js = writer.register_schema("sensor_msgs/msg/JointState", "ros2msg", js_text.encode())
+            st = writer.register_schema("std_msgs/msg/String", "ros2msg", st_text.encode())
+        else:
+            js = writer.register_schema("sensor_msgs/msg/JointState", "jsonschema", b'{"type": "object"}')
+            st = writer.register_schema("std_msgs/msg/String", "jsonschema", b'{"type": "object"}')
+        joint_channel = writer.register_channel(topic, encoding, js)
+        note_channel = writer.register_channel(ANNOTATION_TOPIC, encoding, st)
+
+        def payload(msg: Any, msgtype: str, plain: dict[str, Any]) -> bytes:
+            return bytes(store.serialize_cdr(msg, msgtype)) if encoding == "cdr" else json.dumps(plain).encode()
+
+        pending = sorted(events) if annotations else []
+        for seq, (stamp, q) in enumerate(zip(times.tolist(), positions, strict=True)):
+            while pending and pending[0][0] <= stamp:
+                at, text = pending.pop(0)
+                data = payload(_string(store, text), "std_msgs/msg/String", {"data": text})
+                writer.add_message(note_channel, log_time=at, data=data, publish_time=at)
+            plain = {
+                "header": {"stamp": {"sec": stamp // 1_000_000_000, "nanosec": stamp % 1_000_000_000}, "frame_id": ""},
+                "name": session.joint_names,
+                "position": [float(v) for v in q],
+                "velocity": [],
+                "effort": [],
+            }
+            data = payload(_joint_state(store, session.joint_names, q, stamp), "sensor_msgs/msg/JointState", plain)
+            writer.add_message(joint_channel, log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+        writer.finish()  # type: ignore[no-untyped-call]

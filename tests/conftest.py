@@ -1,0 +1,80 @@
+"""Shared fixtures: the real FERL recordings (skipped when absent) and a CLI runner."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data" / "ferl"
+SCHEMAS = ROOT / "schemas"
+
+
+@pytest.fixture
+def shared() -> Path:
+    """The real recordings of ../shared/data/ferl; the test is skipped when they are absent."""
+    if not (SHARED / "arrays").is_dir():
+        pytest.skip("../shared/data/ferl is not present")
+    return SHARED
+
+
+def load_arrays(name: str) -> list[np.ndarray]:
+    """The published arrays of one set, in trace order."""
+    with np.load(SHARED / "arrays" / f"{name}.npz", allow_pickle=False) as archive:
+        return [archive[key] for key in sorted(archive.files)]
+
+
+@dataclass
+class Result:
+    """Outcome of one ferlctl invocation."""
+
+    code: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(*args: object, cwd: Path | None = None) -> Result:
+    """Run ferlctl in a subprocess, exactly as a user would."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "ferlctl", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        check=False,
+        env={"COLUMNS": "200", "PATH": "/usr/bin:/bin", "HOME": str(Path.home())},
+    )
+    return Result(proc.returncode, proc.stdout, proc.stderr)
+
+
+def assert_user_error(result: Result, code: int, *fragments: str) -> None:
+    """A one-line error naming the problem, the given exit code, no traceback."""
+    assert result.code == code, (result.code, result.stderr)
+    lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
+    assert "Traceback" not in result.stderr
+    assert len(lines) == 1 or code == 2, result.stderr
+    for fragment in fragments:
+        assert fragment in result.stderr, (fragment, result.stderr)
+
+
+def validate_artefact(path: Path, schema_name: str) -> dict[str, object]:
+    """Validate a Parquet artefact's columns and ferlctl.* metadata against schemas/<name>."""
+    table = pq.read_table(path)
+    doc: dict[str, object] = {"columns": {f.name: str(f.type) for f in table.schema}}
+    for key, value in (table.schema.metadata or {}).items():
+        if key.startswith(b"ferlctl."):
+            doc[key.decode()[len("ferlctl.") :]] = json.loads(value)
+    schema = json.loads((SCHEMAS / schema_name).read_text())
+    registry = {json.loads(p.read_text())["$id"]: json.loads(p.read_text()) for p in SCHEMAS.glob("*.schema.json")}
+    from referencing import Registry, Resource
+
+    reg = Registry().with_resources((uri, Resource.from_contents(contents)) for uri, contents in registry.items())
+    jsonschema.Draft202012Validator(schema, registry=reg).validate(doc)
+    return doc
