@@ -182,6 +182,19 @@ class DecodedGroup:
         return np.ascontiguousarray(block).view(leaf.dtype)[:, 0].astype(np.int64)
 
 
+def _structural_runs(layout: Layout) -> list[tuple[int, int]]:
+    """Byte ranges of a layout that are not numeric values: lengths, strings, padding."""
+    values = sorted((leaf.offset, leaf.offset + leaf.dtype.itemsize * leaf.count) for leaf in layout.leaves.values())
+    runs, cursor = [], 0
+    for lo, hi in values:
+        if lo > cursor:
+            runs.append((cursor, lo))
+        cursor = max(cursor, hi)
+    if cursor < layout.size:
+        runs.append((cursor, layout.size))
+    return runs
+
+
 def decode_bulk(
     typestore: Typestore, msgtype: str, raws: Sequence[bytes | memoryview], encoding: str
 ) -> list[DecodedGroup]:
@@ -193,7 +206,8 @@ def decode_bulk(
     groups: list[DecodedGroup] = []
     for size in np.unique(lengths):
         indices = np.flatnonzero(lengths == size)
-        rows = np.frombuffer(b"".join(raws[i] for i in indices.tolist()), dtype=np.uint8).reshape(len(indices), int(size))
+        joined = b"".join(raws[i] for i in indices.tolist())
+        rows = np.frombuffer(joined, dtype=np.uint8).reshape(len(indices), int(size))
         pending = np.arange(len(indices))
         while pending.size:
             first = int(pending[0])
@@ -202,11 +216,11 @@ def decode_bulk(
             except LayoutError as err:
                 msg = f"message {int(indices[first])}: {err}"
                 raise LayoutError(msg) from None
-            structural = np.ones(int(size), dtype=bool)
-            for leaf in layout.leaves.values():
-                structural[leaf.offset : leaf.offset + leaf.dtype.itemsize * leaf.count] = False
-            same = (rows[pending][:, structural] == rows[first, structural]).all(axis=1)
+            candidates = rows if pending.size == len(rows) else rows[pending]
+            same = np.ones(len(candidates), dtype=bool)
+            for lo, hi in _structural_runs(layout):
+                same &= (candidates[:, lo:hi] == rows[first, lo:hi]).all(axis=1)
             members = pending[same]
-            groups.append(DecodedGroup(indices[members], layout, rows[members]))
+            groups.append(DecodedGroup(indices[members], layout, candidates if same.all() else candidates[same]))
             pending = pending[~same]
     return groups

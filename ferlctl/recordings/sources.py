@@ -186,12 +186,15 @@ class _AnyReaderSource(_Reader):
 
         self.path, self.fmt = path, fmt
         self.reader = AnyReader([path], default_typestore=_standard_typestore())
+        self.reader.open()  # kept open until read(): parsing a bag's index twice costs as much as reading it
 
     def read(self, wanted: set[str], progress: Callable[[int], None] | None) -> dict[str, TopicData]:
         encoding = "ros1" if self.fmt == "ros1" else "cdr"
         times: dict[str, list[int]] = defaultdict(list)
         raws: dict[str, list[bytes | memoryview]] = defaultdict(list)
-        with self.reader:
+        if self.reader.stack is None:
+            self.reader.open()
+        try:
             connections = [c for c in self.reader.connections if c.topic in wanted]
             topics = _anyreader_topics(self.reader.connections, encoding)
             typestore = self.reader.typestore
@@ -200,6 +203,8 @@ class _AnyReaderSource(_Reader):
                 raws[conn.topic].append(raw)
                 if progress is not None and n % 8192 == 8191:
                     progress(8192)
+        finally:
+            self.reader.close()
         result = {
             name: TopicData(topics[name], typestore, np.asarray(times[name], dtype=np.int64), raws[name])
             for name in wanted
@@ -224,8 +229,7 @@ def _open_anyreader(path: Path, fmt: str) -> Recording:
 
     try:
         source = _AnyReaderSource(path, fmt)
-        with source.reader:
-            topics = _anyreader_topics(source.reader.connections, "ros1" if fmt == "ros1" else "cdr")
+        topics = _anyreader_topics(source.reader.connections, "ros1" if fmt == "ros1" else "cdr")
     except (AnyReaderError, OSError, ValueError, struct.error) as err:
         hint = " (pass --salvage to read its intact part)" if fmt == "ros1" else ""
         msg = f"{path}: corrupt or truncated {fmt} recording: {err}{hint}"

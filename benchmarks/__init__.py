@@ -1,0 +1,1 @@
+"""`make bench`: speed figures for every stage (printed, never asserted)."""
