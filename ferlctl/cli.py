@@ -153,6 +153,62 @@ def ingest(
     )
 
 
+RobotOption = Annotated[
+    str | None, typer.Option("--robot", help="Embedded robot (default j2s7s300, the Kinova JACO2).")
+]
+UrdfOption = Annotated[Path | None, typer.Option("--urdf", help="URDF file of another robot.")]
+BaseOption = Annotated[str | None, typer.Option("--base", help="Root link of the chain (with --ee).")]
+EeOption = Annotated[str | None, typer.Option("--ee", help="End-effector link (default: the last movable frame).")]
+ThreadsOption = Annotated[int, typer.Option("--threads", help="torch threads (1 is fastest for these small tensors).")]
+
+
+class Precision(StrEnum):
+    """Floating-point precision of kinematics."""
+
+    float64 = "float64"
+    float32 = "float32"
+
+
+@app.command()
+def states(
+    traces: Annotated[Path, typer.Argument(help="Traces Parquet from `ferlctl ingest`.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="States Parquet file to write.")],
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    base: BaseOption = None,
+    ee: EeOption = None,
+    scene: Annotated[Path | None, typer.Option(help="Scene YAML; per-trace objects of the traces win.")] = None,
+    dtype: Annotated[
+        Precision, typer.Option(help="Precision of the kinematics and the stored states.")
+    ] = Precision.float64,
+    threads: ThreadsOption = 1,
+) -> None:
+    """Forward kinematics from a URDF: joint angles -> the paper's raw state (angles, frames, objects)."""
+    from ferlctl.commands import states_command
+
+    states_command(
+        traces, output, robot=robot, urdf=urdf, base=base, ee=ee, scene=scene, dtype=dtype.value, threads=threads
+    )
+
+
+@kinematics_app.command("check")
+def kinematics_check(
+    against: Annotated[
+        list[Path], typer.Option("--against", help="Recorded frames: FERL .npz arrays or a states Parquet.")
+    ],
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    base: BaseOption = None,
+    ee: EeOption = None,
+    dtype: Annotated[Precision, typer.Option(help="Precision of the model's kinematics.")] = Precision.float64,
+    tolerance: Annotated[float | None, typer.Option(help="Exit 1 when any error exceeds this.")] = None,
+) -> None:
+    """Per-frame error of a URDF against recorded frames: calibrate a robot model."""
+    from ferlctl.commands import kinematics_check_command
+
+    kinematics_check_command(against, robot=robot, urdf=urdf, base=base, ee=ee, dtype=dtype.value, tolerance=tolerance)
+
+
 def main() -> None:
     """Console entry point: user errors become one line on stderr and a non-zero exit code."""
     try:

@@ -80,3 +80,100 @@ def ingest_command(
         )
     out.print(summary)
     out.print(f"joints: {', '.join(result.dataset['joints'])}; order: {opts.order}; time: {opts.time}")
+
+
+def states_command(
+    traces: Path,
+    output: Path,
+    *,
+    robot: str | None,
+    urdf: Path | None,
+    base: str | None,
+    ee: str | None,
+    scene: Path | None,
+    dtype: str,
+    threads: int,
+) -> None:
+    """Build raw states of a traces dataset and write them with the layout and provenance."""
+    import torch
+
+    from ferlctl.artefacts import provenance, read_table, write_table
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.kinematics.states import build_states
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+
+    set_threads(threads)
+    table, meta = read_table(traces, "traces", ("dataset", "traces"))
+    model = RobotModel.load(robot, urdf, base=base, ee=ee)
+    loaded_scene = load_scene(scene) if scene else None
+    with progress_bar("kinematics") as update:
+        update("", 0, table.num_rows)
+        result = build_states(
+            table,
+            meta,
+            model,
+            loaded_scene,
+            where=str(traces),
+            dtype=getattr(torch, dtype),
+            progress=lambda n: update("", n, table.num_rows),
+        )
+    inputs = [traces] + ([urdf] if urdf else []) + ([scene] if scene else [])
+    params = {
+        "robot": robot,
+        "urdf": str(urdf) if urdf else None,
+        "base": base,
+        "ee": ee,
+        "scene": str(scene) if scene else None,
+        "dtype": dtype,
+        "threads": threads,
+    }
+    write_table(output, result.table, {**result.metadata, "provenance": provenance("states", inputs, params)})
+    layout = result.metadata["states"]["layout"]
+    summary = Table(title=f"{output}: {result.table.num_rows} raw states of {len(layout['columns'])} columns")
+    summary.add_column("group")
+    summary.add_column("columns", justify="right")
+    summary.add_column("first .. last")
+    for name, cols in layout["groups"].items():
+        summary.add_row(name, str(len(cols)), f"{cols[0]} .. {cols[-1]}" if cols else "-")
+    out.print(summary)
+    out.print(
+        f"robot: {model.name} ({model.source}), end effector {model.ee_frame}, objects: "
+        f"{', '.join(layout['objects']) or 'none'}"
+    )
+
+
+def kinematics_check_command(
+    against: list[Path],
+    *,
+    robot: str | None,
+    urdf: Path | None,
+    base: str | None,
+    ee: str | None,
+    dtype: str,
+    tolerance: float | None,
+) -> None:
+    """Print the per-frame error of a robot model against recorded frames."""
+    import numpy as np
+    import torch
+
+    from ferlctl.errors import KinematicsError
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.kinematics.states import check_against, load_recorded_frames
+    from ferlctl.runtime import set_threads
+
+    set_threads(1)
+    model = RobotModel.load(robot, urdf, base=base, ee=ee)
+    recorded = np.concatenate([load_recorded_frames(p, model) for p in against])
+    errors = check_against(model, recorded, getattr(torch, dtype))
+    summary = Table(title=f"{model.source} vs {len(recorded)} recorded states ({dtype})")
+    for column in ("frame", "max |rotation error|", "max |position error| (m)"):
+        summary.add_column(column, justify="right" if column != "frame" else "left")
+    for e in errors:
+        summary.add_row(e.frame, f"{e.rotation:.2e}", f"{e.position:.2e}")
+    out.print(summary)
+    worst = max(max(e.rotation, e.position) for e in errors)
+    out.print(f"worst error: {worst:.2e}")
+    if tolerance is not None and worst > tolerance:
+        msg = f"worst frame error {worst:.2e} exceeds --tolerance {tolerance:g}"
+        raise KinematicsError(msg)

@@ -207,6 +207,8 @@ def ingest(
                 }
             )
     assert names is not None
+    object_names = list(options.scene.objects) if options.scene else []
+    object_names += [n for t in traces for n in t["objects"] if n not in object_names]
     table = _table(columns, joint_rows, names, have_header=have_header)
     dataset = {
         "schema": "ferlctl.traces",
@@ -218,6 +220,7 @@ def ingest(
         "time_basis": options.time,
         "topics": sorted(f"{t} ({m})" for t, m in topics_used),
         "trim_threshold_rad": options.trim,
+        "objects": object_names,
         "trace_count": len(traces),
         "state_count": table.num_rows,
     }

@@ -1,0 +1,21 @@
+"""Process-wide compute settings: torch thread count, chosen deliberately for small tensors."""
+
+from __future__ import annotations
+
+import os
+
+from ferlctl.errors import UsageError
+
+#: One thread: on 2-core machines torch's default of two made tiny ops up to 200x slower.
+DEFAULT_THREADS = 1
+
+
+def set_threads(threads: int) -> int:
+    """Set torch's intra- and inter-op threads; returns the count for provenance."""
+    import torch
+
+    if threads < 1 or threads > (os.cpu_count() or 1) * 4:
+        msg = f"--threads {threads}: choose between 1 and {(os.cpu_count() or 1) * 4}"
+        raise UsageError(msg)
+    torch.set_num_threads(threads)
+    return threads
