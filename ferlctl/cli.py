@@ -82,6 +82,11 @@ class Order(StrEnum):
     decreasing = "decreasing"
 
 
+def _parameters(arguments: dict[str, object]) -> dict[str, object]:
+    """A command's options for provenance (paths as strings, inputs and output left out)."""
+    return {k: str(v) if isinstance(v, Path) else v for k, v in arguments.items() if k not in {"states", "output"}}
+
+
 def _csv_list(text: str | None) -> list[str] | None:
     return [p.strip() for p in text.split(",") if p.strip()] if text else None
 
@@ -207,6 +212,111 @@ def kinematics_check(
     from ferlctl.commands import kinematics_check_command
 
     kinematics_check_command(against, robot=robot, urdf=urdf, base=base, ee=ee, dtype=dtype.value, tolerance=tolerance)
+
+
+@app.command("learn-feature")
+def learn_feature(
+    states: Annotated[Path, typer.Argument(help="States Parquet from `ferlctl states`.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="FEATURE_DIR to write (seed-<s>/ inside for several seeds).")
+    ],
+    subspace: Annotated[
+        str, typer.Option(help="'auto' (held-out selection) or column groups, e.g. positions or positions+ee_rotation.")
+    ] = "auto",
+    candidates: Annotated[
+        str, typer.Option(help="Comma-separated candidate subspaces for --subspace auto.")
+    ] = "positions,ee_rotation",
+    subspace_from: Annotated[
+        Path | None, typer.Option(help="Reuse the choice in a SUBSPACE.json from `select-subspace`.")
+    ] = None,
+    traces: Annotated[int | None, typer.Option(help="Sample this many traces (per seed).")] = None,
+    trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids to train on.")] = None,
+    seeds: Annotated[
+        str, typer.Option("--seeds", "--seed", help="Seed(s): 0, 0,3,5 or 0-9; several train as one ensemble.")
+    ] = "0",
+    layers: Annotated[int, typer.Option(help="Hidden layers.")] = 2,
+    units: Annotated[int, typer.Option(help="Units per hidden layer.")] = 64,
+    epochs: Annotated[int, typer.Option(help="Training epochs.")] = 100,
+    batch: Annotated[int, typer.Option(help="Tuples per batch.")] = 32,
+    lr: Annotated[float, typer.Option(help="Adam learning rate.")] = 1e-3,
+    weight_decay: Annotated[float, typer.Option(help="Adam (L2) weight decay.")] = 1e-3,
+    equivalence_repeat: Annotated[int, typer.Option(help="Copies of every start-start/end-end tuple.")] = 5,
+    equivalence_weight: Annotated[float, typer.Option(help="Loss weight of those tuples.")] = 10.0,
+    selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate in subspace selection.")] = 10,
+    threads: ThreadsOption = 1,
+) -> None:
+    """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
+    params = _parameters(locals())
+    from ferlctl.commands import learn_feature_command
+    from ferlctl.features.trainer import TrainConfig
+
+    learn_feature_command(
+        states,
+        output,
+        subspace=subspace,
+        candidates=candidates,
+        subspace_from=subspace_from,
+        seeds=seeds,
+        threads=threads,
+        parameters=params,
+        traces=traces,
+        trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
+        config=TrainConfig(layers=layers, units=units, epochs=epochs, batch=batch, lr=lr, weight_decay=weight_decay),
+        selection_epochs=selection_epochs,
+        repeat=equivalence_repeat,
+        equivalence_weight=equivalence_weight,
+    )
+
+
+@app.command("select-subspace")
+def select_subspace(
+    states: Annotated[Path, typer.Argument(help="States Parquet from `ferlctl states`.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="SUBSPACE.json to write.")],
+    candidates: Annotated[
+        str, typer.Option(help="Comma-separated candidate subspaces (groups joined by +).")
+    ] = "positions,ee_rotation",
+    traces: Annotated[int | None, typer.Option(help="Sample this many traces (per seed).")] = None,
+    trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids.")] = None,
+    seeds: Annotated[str, typer.Option("--seeds", "--seed", help="Seed(s) of the half splits: 0, 0,3,5 or 0-9.")] = "0",
+    selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate.")] = 10,
+    threads: ThreadsOption = 1,
+) -> None:
+    """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
+    params = _parameters(locals())
+    from ferlctl.commands import select_subspace_command
+
+    select_subspace_command(
+        states,
+        output,
+        candidates=candidates,
+        seeds=seeds,
+        threads=threads,
+        parameters=params,
+        traces=traces,
+        trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
+        selection_epochs=selection_epochs,
+    )
+
+
+@app.command()
+def show(feature_dir: Annotated[Path, typer.Argument(help="A FEATURE_DIR from `ferlctl learn-feature`.")]) -> None:
+    """Summarise a learned feature."""
+    from ferlctl.commands import show_command
+
+    show_command(feature_dir)
+
+
+@app.command()
+def apply(
+    feature_dir: Annotated[Path, typer.Argument(help="A FEATURE_DIR.")],
+    states: Annotated[Path, typer.Argument(help="States Parquet (any states with the feature's columns).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Values Parquet to write.")],
+    clip: Annotated[bool, typer.Option(help="Clip the normalised value to [0, 1].")] = True,
+) -> None:
+    """Evaluate a learned feature on states."""
+    from ferlctl.commands import apply_command
+
+    apply_command(feature_dir, states, output, clip=clip)
 
 
 def main() -> None:

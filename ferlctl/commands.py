@@ -177,3 +177,226 @@ def kinematics_check_command(
     if tolerance is not None and worst > tolerance:
         msg = f"worst frame error {worst:.2e} exceeds --tolerance {tolerance:g}"
         raise KinematicsError(msg)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``0``, ``0,3,5`` or ``0-9``."""
+    from ferlctl.errors import UsageError
+
+    seeds: list[int] = []
+    try:
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            lo, _, hi = part.partition("-")
+            seeds += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
+    except ValueError:
+        msg = f"--seeds {text!r}: use 0, 0,3,5 or 0-9"
+        raise UsageError(msg) from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        msg = f"--seeds {text!r}: give distinct seeds"
+        raise UsageError(msg)
+    return tuple(seeds)
+
+
+def _learn_inputs(states: Path) -> tuple[object, dict[str, object]]:
+    from ferlctl.artefacts import read_table
+    from ferlctl.features.learn import StatesData
+
+    table, meta = read_table(states, "states", ("states",))
+    return StatesData.from_table(table, meta, str(states)), meta
+
+
+def learn_feature_command(
+    states: Path,
+    output: Path,
+    *,
+    subspace: str,
+    candidates: str,
+    subspace_from: Path | None,
+    seeds: str,
+    threads: int,
+    parameters: dict[str, object],
+    **options: object,
+) -> None:
+    """Train FERL features (one per seed) and write FEATURE_DIR(s) atomically."""
+    from ferlctl.artefacts import atomic_directory, provenance, read_json
+    from ferlctl.errors import UsageError
+    from ferlctl.features.learn import (
+        DEFAULT_CANDIDATES,
+        LearnOptions,
+        StatesData,
+        feature_json,
+        learn_features,
+        parse_subspace,
+        write_feature,
+    )
+    from ferlctl.runtime import set_threads
+
+    set_threads(threads)
+    data, _ = _learn_inputs(states)
+    assert isinstance(data, StatesData)
+    loaded = None
+    if subspace_from is not None:
+        if subspace != "auto":
+            msg = "give either --subspace or --subspace-from"
+            raise UsageError(msg)
+        loaded = read_json(subspace_from, "subspace selection")
+        groups: list[str] | None = list(loaded.get("choice", {}).get("groups", []))
+        if not groups:
+            msg = f"{subspace_from}: no subspace choice in it"
+            raise UsageError(msg)
+    else:
+        groups = None if subspace == "auto" else parse_subspace(subspace)
+    opts = LearnOptions(
+        subspace=groups,
+        candidates=tuple(tuple(parse_subspace(c)) for c in candidates.split(","))
+        if candidates
+        else tuple((c,) for c in DEFAULT_CANDIDATES),
+        seeds=parse_seeds(seeds),
+        **options,  # type: ignore[arg-type]
+    )
+    with progress_bar("learning") as update:
+        learned = learn_features(data, opts, update)
+    inputs = [states] + ([subspace_from] if subspace_from else [])
+    record = provenance("learn-feature", inputs, {**parameters, "subspace": subspace, "seeds": list(opts.seeds)})
+    with atomic_directory(output) as tmp:
+        for feature in learned:
+            document = feature_json(feature, data, opts, threads, record)
+            if loaded is not None:
+                document["subspace"]["mode"] = "from-file"
+                document["subspace"]["selection"] = {"file": str(subspace_from), "choice": loaded["choice"]}
+            target = tmp if len(learned) == 1 else tmp / f"seed-{feature.member.seed}"
+            write_feature(target, feature, document)
+    summary = Table(title=f"{output}: {len(learned)} feature(s)")
+    for column in ("seed", "subspace", "inputs", "traces", "tuples", "final loss", "held-out losses"):
+        summary.add_column(column)
+    for f in learned:
+        held = ", ".join(f"{k} {v:.3f}" for k, v in f.selection.scores.items()) if f.selection else "-"
+        summary.add_row(
+            str(f.member.seed),
+            "+".join(f.groups),
+            str(len(f.columns)),
+            str(len(f.traces)),
+            str(len(f.tuples)),
+            f"{f.member.losses[-1]:.4f}",
+            held,
+        )
+    out.print(summary)
+    for f in learned:
+        if f.member.degenerate:
+            console.print(
+                f"[yellow]warning:[/] seed {f.member.seed}: the network collapsed to a constant output "
+                "over its training states; this feature is 0 everywhere (try another seed or more traces)"
+            )
+
+
+def select_subspace_command(
+    states: Path,
+    output: Path,
+    *,
+    candidates: str,
+    seeds: str,
+    threads: int,
+    parameters: dict[str, object],
+    **options: object,
+) -> None:
+    """Run the subspace-selection heuristic alone and write SUBSPACE.json."""
+    from ferlctl.artefacts import provenance, write_json
+    from ferlctl.features.learn import (
+        DEFAULT_CANDIDATES,
+        LearnOptions,
+        StatesData,
+        choose_traces,
+        parse_subspace,
+        select_subspaces,
+        subspace_document,
+    )
+    from ferlctl.runtime import set_threads
+
+    set_threads(threads)
+    data, _ = _learn_inputs(states)
+    assert isinstance(data, StatesData)
+    opts = LearnOptions(
+        candidates=tuple(tuple(parse_subspace(c)) for c in candidates.split(","))
+        if candidates
+        else tuple((c,) for c in DEFAULT_CANDIDATES),
+        seeds=parse_seeds(seeds),
+        **options,  # type: ignore[arg-type]
+    )
+    traces = {seed: choose_traces(data, opts, seed) for seed in opts.seeds}
+    with progress_bar("selecting") as update:
+        update("", 0, len(opts.candidates))
+        selections = select_subspaces(data, traces, opts, lambda n: update("", n, len(opts.candidates)))
+    document = subspace_document(selections, opts, provenance("select-subspace", [states], parameters))
+    write_json(output, document)
+    summary = Table(title=f"{output}: choice {document['choice']['name']}")
+    summary.add_column("candidate")
+    summary.add_column("votes", justify="right")
+    summary.add_column("mean held-out loss", justify="right")
+    for c in document["candidates"]:
+        summary.add_row(c["name"], str(c["votes"]), f"{c['mean_held_out_loss']:.4f}")
+    out.print(summary)
+
+
+def show_command(feature_dir: Path) -> None:
+    """Print what a feature directory holds."""
+    from ferlctl.features.learn import load_feature
+
+    doc = load_feature(feature_dir).document
+    t = doc["training"]
+    info = Table(title=str(feature_dir), show_header=False)
+    info.add_column("key", style="bold")
+    info.add_column("value")
+    sub = doc["subspace"]
+    info.add_row("subspace", f"{'+'.join(sub['groups'])} ({len(sub['columns'])} columns, {sub['mode']})")
+    if sub.get("selection") and "held_out_loss" in sub["selection"]:
+        info.add_row("held-out losses", ", ".join(f"{k} {v:.4f}" for k, v in sub["selection"]["held_out_loss"].items()))
+    a = doc["architecture"]
+    info.add_row("network", f"{a['layers']} x {a['units']} {a['hidden_activation']}, {a['output_activation']} output")
+    tr = doc["traces"]
+    info.add_row("traces", f"{len(tr['ids'])} ({tr['order']}), {tr['states']} states, {tr['tuples']['total']} tuples")
+    info.add_row(
+        "training",
+        f"seed {t['seed']}, {t['epochs']} epochs, batch {t['batch']}, lr {t['lr']}, "
+        f"weight decay {t['weight_decay']}, {t['threads']} thread(s)",
+    )
+    curve = doc["loss_curve"]
+    info.add_row("loss", f"{curve[0]:.4f} -> {curve[-1]:.4f}")
+    info.add_row("normaliser", f"[{doc['normaliser']['min']:.4g}, {doc['normaliser']['max']:.4g}]")
+    info.add_row("ferlctl", doc["provenance"]["ferlctl_version"])
+    out.print(info)
+
+
+def apply_command(feature_dir: Path, states: Path, output: Path, *, clip: bool) -> None:
+    """Evaluate a feature on every row of a states artefact."""
+    import numpy as np
+    import pyarrow as pa
+    import torch
+
+    from ferlctl.artefacts import provenance, read_table, write_table
+    from ferlctl.errors import FeatureError
+    from ferlctl.features.learn import load_feature
+
+    feature = load_feature(feature_dir, clip=clip)
+    table, _ = read_table(states, "states", ())
+    missing = [c for c in feature.columns if c not in table.column_names]
+    if missing:
+        msg = f"{states}: lacks the feature's input column(s) {', '.join(missing[:5])}"
+        raise FeatureError(msg)
+    x = torch.as_tensor(np.column_stack([table.column(c).to_numpy() for c in feature.columns]), dtype=torch.float32)
+    with torch.no_grad():
+        raw = feature.module.raw(x)
+        value = feature.module(x)
+    keys = {k: table.column(k) for k in ("trace", "step") if k in table.column_names}
+    result = pa.table({**keys, "value": pa.array(value.double().numpy()), "raw": pa.array(raw.double().numpy())})
+    write_table(
+        output,
+        result,
+        {
+            "values": {"feature": str(feature_dir), "clip": clip},
+            "provenance": provenance("apply", [feature_dir, states], {"clip": clip}),
+        },
+    )
+    out.print(
+        f"{output}: {result.num_rows} values, mean {float(value.mean()):.4f}, "
+        f"range [{float(value.min()):.4f}, {float(value.max()):.4f}]"
+    )

@@ -1,0 +1,136 @@
+"""Ground-truth features of the paper (appendix definitions), on raw states, in torch.
+
+Each takes the (B, D) raw states of a :class:`StateLayout` and returns (B,) unnormalised values;
+:func:`evaluate_gt` normalises by the maximum over the evaluation set, as the paper does. They are
+batched and differentiable, so the simulated teacher can follow their gradients.
+
+Users register their own: ``--gt module.path:function`` (a callable ``(states, layout) -> values``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+import torch
+
+from ferlctl.errors import UsageError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ferlctl.kinematics.state import StateLayout
+
+
+def _column(states: torch.Tensor, layout: StateLayout, name: str) -> torch.Tensor:
+    try:
+        return states[:, layout.columns.index(name)]
+    except ValueError:
+        msg = f"the states have no column {name!r} (needed by the ground truth)"
+        raise UsageError(msg) from None
+
+
+def _ee_xy(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    ee = layout.ee_frame
+    return torch.stack([_column(states, layout, f"{ee}.x"), _column(states, layout, f"{ee}.y")], 1)
+
+
+def _object_xy(states: torch.Tensor, layout: StateLayout, name: str) -> torch.Tensor:
+    if name not in layout.objects:
+        msg = f"the scene has no object {name!r} (objects: {', '.join(layout.objects) or 'none'}); give --scene"
+        raise UsageError(msg)
+    return torch.stack([_column(states, layout, f"{name}.x"), _column(states, layout, f"{name}.y")], 1)
+
+
+def table(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """End-effector height z above the table (z = 0)."""
+    return _column(states, layout, f"{layout.ee_frame}.z")
+
+
+def coffee(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """1 - (EE x-axis . world z): 0 with the cup upright, 2 upside down."""
+    return 1.0 - _column(states, layout, f"{layout.ee_frame}.r20")
+
+
+def _bump(distance: torch.Tensor, radius: float) -> torch.Tensor:
+    return torch.clamp(radius - distance, min=0.0)
+
+
+def laptop(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """max(0, 0.3 - ||EE_xy - laptop_xy||): a 0.3 m radius in the xy plane, any height."""
+    return _bump(torch.linalg.vector_norm(_ee_xy(states, layout) - _object_xy(states, layout, "laptop"), dim=1), 0.3)
+
+
+def human(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """The same 0.3 m bump around the human."""
+    return _bump(torch.linalg.vector_norm(_ee_xy(states, layout) - _object_xy(states, layout, "human"), dim=1), 0.3)
+
+
+def proxemics(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """Like ``human`` with the y-coordinates divided by 3: keep farther away in front than at the side."""
+    delta = _ee_xy(states, layout) - _object_xy(states, layout, "human")
+    scaled = torch.stack([delta[:, 0], delta[:, 1] / 3.0], 1)
+    return _bump(torch.linalg.vector_norm(scaled, dim=1), 0.3)
+
+
+def between_objects(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """Penalise the EE over two objects (radius 0.2 m) and, half as much, passing between them."""
+    names = ["object1", "object2"] if {"object1", "object2"} <= set(layout.objects) else list(layout.objects[:2])
+    if len(names) < 2:
+        msg = "between_objects needs two objects in the scene"
+        raise UsageError(msg)
+    ee = _ee_xy(states, layout)
+    o1, o2 = _object_xy(states, layout, names[0]), _object_xy(states, layout, names[1])
+    d_obj = torch.minimum(torch.linalg.vector_norm(ee - o1, dim=1), torch.linalg.vector_norm(ee - o2, dim=1)) - 0.2
+    segment = o2 - o1
+    length2 = (segment * segment).sum(1)
+    along = ((ee - o1) * segment).sum(1) / length2
+    perpendicular = torch.abs(segment[:, 0] * (ee - o1)[:, 1] - segment[:, 1] * (ee - o1)[:, 0]) / length2.sqrt()
+    inside = (along >= 0) & (along <= 1)
+    d_between = torch.where(inside, 0.5 * (perpendicular - 0.2), torch.zeros_like(perpendicular))
+    return torch.clamp(-torch.minimum(d_obj, d_between), min=0.0)
+
+
+BUILTIN: dict[str, Callable[[torch.Tensor, StateLayout], torch.Tensor]] = {
+    "table": table,
+    "coffee": coffee,
+    "laptop": laptop,
+    "human": human,
+    "proxemics": proxemics,
+    "between_objects": between_objects,
+}
+#: The subspace each built-in ground truth lives in (for "how often does selection pick it").
+SUBSPACE_OF = {
+    "table": "positions",
+    "coffee": "ee_rotation",
+    "laptop": "positions",
+    "human": "positions",
+    "proxemics": "positions",
+    "between_objects": "positions",
+}
+
+
+def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
+    """A built-in ground truth by name, or a user's ``package.module:function``."""
+    if name in BUILTIN:
+        return BUILTIN[name]
+    if ":" in name:
+        module_name, _, attribute = name.partition(":")
+        try:
+            function = getattr(importlib.import_module(module_name), attribute)
+        except (ImportError, AttributeError) as err:
+            msg = f"--gt {name}: cannot import it ({err})"
+            raise UsageError(msg) from None
+        if not callable(function):
+            msg = f"--gt {name}: not a function"
+            raise UsageError(msg)
+        return function  # type: ignore[no-any-return]
+    msg = f"unknown ground truth {name!r}; built in: {', '.join(BUILTIN)}, or module.path:function"
+    raise UsageError(msg)
+
+
+def evaluate_gt(name: str, states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
+    """Ground-truth values normalised to [0, 1] by their maximum over these states (paper protocol)."""
+    values = resolve(name)(states, layout)
+    peak = values.max()
+    return values / peak if float(peak) > 0 else values

@@ -1,0 +1,94 @@
+"""The FERL tuple set (paper Sec. "Learning a Feature Function"), as index arrays into one state matrix.
+
+Monotonicity: every ordered pair (s_i, s_j), i < j, of a trace, labelled by the teaching direction.
+Indistinguishability: across traces, start-start and end-end pairs labelled 0.5, repeated (data
+augmentation, default 5x) and weighted (default 10x) as in the appendix "FERL Training Details".
+|D| before augmentation = sum_i C(n_i + 1, 2) + 2 C(N, 2), n_i + 1 being trace i's state count.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ferlctl.errors import FeatureError
+
+
+@dataclass(frozen=True)
+class TraceSpec:
+    """One training trace: its rows in the state matrix, in teaching order, and optional end labels."""
+
+    rows: np.ndarray
+    start_label: float | None = None
+    end_label: float | None = None
+
+
+@dataclass(frozen=True)
+class TupleSet:
+    """Tuples (a, b, y): P(phi(a) > phi(b)) = y; ``bonus_*`` are the labels entering as bonuses."""
+
+    a: np.ndarray
+    b: np.ndarray
+    y: np.ndarray
+    weight: np.ndarray
+    bonus_a: np.ndarray
+    bonus_b: np.ndarray
+    monotonic: int
+    equivalence: int
+    labelled: bool
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+
+def default_labels(order: str) -> tuple[float, float]:
+    """Feature value at the start and end of a trace when the teacher gave no label."""
+    return (0.0, 1.0) if order == "increasing" else (1.0, 0.0)
+
+
+def build_tuples(traces: list[TraceSpec], order: str, *, repeat: int = 5, weight: float = 10.0) -> TupleSet:
+    """All tuples of a trace set; ``repeat``/``weight`` apply to the indistinguishability tuples."""
+    if order not in {"increasing", "decreasing"}:
+        msg = f"unknown trace order {order!r}"
+        raise FeatureError(msg)
+    if not traces:
+        msg = "no traces to learn from"
+        raise FeatureError(msg)
+    starts_default, ends_default = default_labels(order)
+    y_mono = 0.0 if order == "increasing" else 1.0  # pair (s_i, s_j), i < j: is s_i higher?
+    firsts, seconds = [], []
+    for k, trace in enumerate(traces):
+        if len(trace.rows) < 2:
+            msg = f"trace {k} has {len(trace.rows)} state(s); a trace needs at least two"
+            raise FeatureError(msg)
+        i, j = np.triu_indices(len(trace.rows), 1)
+        firsts.append(trace.rows[i])
+        seconds.append(trace.rows[j])
+    mono_a, mono_b = np.concatenate(firsts), np.concatenate(seconds)
+    for label in (lab for t in traces for lab in (t.start_label, t.end_label)):
+        if label is not None and not 0.0 <= label <= 1.0:
+            msg = f"label {label} is outside [0, 1]"
+            raise FeatureError(msg)
+    start_rows = np.array([t.rows[0] for t in traces])
+    end_rows = np.array([t.rows[-1] for t in traces])
+    start_labels = np.array([starts_default if t.start_label is None else t.start_label for t in traces])
+    end_labels = np.array([ends_default if t.end_label is None else t.end_label for t in traces])
+    hi, lo = np.triu_indices(len(traces), 1)  # pairs of traces i != j, once each
+    eq_a = np.tile(np.concatenate([start_rows[lo], end_rows[lo]]), repeat)
+    eq_b = np.tile(np.concatenate([start_rows[hi], end_rows[hi]]), repeat)
+    eq_bonus_a = np.tile(np.concatenate([start_labels[lo], end_labels[lo]]), repeat)
+    eq_bonus_b = np.tile(np.concatenate([start_labels[hi], end_labels[hi]]), repeat)
+    n_mono, n_eq = len(mono_a), len(eq_a)
+    labelled = bool(np.any(start_labels != starts_default) or np.any(end_labels != ends_default))
+    return TupleSet(
+        a=np.concatenate([mono_a, eq_a]).astype(np.int64),
+        b=np.concatenate([mono_b, eq_b]).astype(np.int64),
+        y=np.concatenate([np.full(n_mono, y_mono), np.full(n_eq, 0.5)]),
+        weight=np.concatenate([np.ones(n_mono), np.full(n_eq, weight)]),
+        bonus_a=np.concatenate([np.zeros(n_mono), eq_bonus_a]),
+        bonus_b=np.concatenate([np.zeros(n_mono), eq_bonus_b]),
+        monotonic=n_mono,
+        equivalence=n_eq,
+        labelled=labelled,
+    )
