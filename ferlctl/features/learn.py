@@ -6,8 +6,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import torch
 
 from ferlctl.errors import FeatureError, UsageError
+from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.trainer import MemberData, TrainConfig, TrainedMember, ferl_loss, train_ensemble
 from ferlctl.features.tuples import TraceSpec, TupleSet, build_tuples
 from ferlctl.kinematics.state import StateLayout
@@ -192,6 +194,7 @@ class LearnedFeature:
     traces: list[int]
     tuples: TupleSet
     selection: Selection | None
+    baseline: dict[str, Any] = field(default_factory=dict)
 
 
 def learn_features(
@@ -223,6 +226,8 @@ def learn_features(
         if progress is not None:
             progress(label, 0, options.config.epochs)
         advance = (lambda n, label=label: progress(label, n, options.config.epochs)) if progress else None
+        arch = Architecture(x.shape[1], options.config.layers, options.config.units)
+        trained = train_ensemble(x, members, options.config, advance)
         learned.extend(
             LearnedFeature(
                 member,
@@ -231,10 +236,27 @@ def learn_features(
                 traces_by_seed[member.seed],
                 tuple_sets[member.seed],
                 selections.get(member.seed),
+                untrained_baseline(arch, x[source.rows], member.seed),
             )
-            for member in train_ensemble(x, members, options.config, advance)
+            for member, source in zip(trained, members, strict=True)
         )
     return sorted(learned, key=lambda f: options.seeds.index(f.member.seed))
+
+
+BASELINE_NETWORKS = 10
+
+
+def untrained_baseline(arch: Architecture, train_x: np.ndarray, seed: int) -> dict[str, Any]:
+    """Seeds and normalisers (min/max over the training states) of the paper's 10 untrained networks."""
+    seeds = [1_000_003 * (seed + 1) + i for i in range(BASELINE_NETWORKS)]
+    states = torch.as_tensor(train_x, dtype=torch.float32)
+    lows, highs = [], []
+    with torch.no_grad():
+        for s in seeds:
+            out = forward_raw(init_member(arch, s), states)
+            lows.append(float(out.min()))
+            highs.append(float(out.max()))
+    return {"seeds": seeds, "min": lows, "max": highs}
 
 
 def feature_json(
@@ -288,6 +310,7 @@ def feature_json(
             "labelled": feature.tuples.labelled,
         },
         "loss_curve": feature.member.losses,
+        "baseline": feature.baseline,
         "layout": data.layout.to_json(),
         "robot": data.meta["states"].get("robot"),
         "provenance": provenance,

@@ -1,0 +1,71 @@
+"""Feature quality on a test set: the paper's MSE_norm, and the numbers that keep it honest.
+
+MSE_norm = MSE(learned, GT) / mean MSE of 10 untrained networks of the same architecture, each
+normalised by its own min/max over the feature's training states (stored in feature.json).
+Alone it misleads: with one short trace the untrained normalisers explode and MSE_norm looks good
+while the raw MSE is poor, and a feature non-zero on 2% of the test set is "learned" best by a
+constant 0. So every score comes with the raw MSE, the constant-0 and constant-mean predictors,
+and the same on the test states with the end effector above the table.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from ferlctl.features.network import Architecture, forward_raw, init_member
+
+if TYPE_CHECKING:
+    from ferlctl.features.learn import LoadedFeature
+
+
+def _mse(prediction: torch.Tensor, truth: torch.Tensor) -> float:
+    return float(((prediction.double() - truth.double()) ** 2).mean()) if len(truth) else float("nan")
+
+
+def _normalised(raw: torch.Tensor, low: float, high: float, clip: bool) -> torch.Tensor:
+    value = (raw - low) / (high - low)
+    return value.clamp(0.0, 1.0) if clip else value
+
+
+def score_feature(
+    feature: LoadedFeature, test_x: torch.Tensor, truth: torch.Tensor, above: torch.Tensor, *, clip: bool
+) -> dict[str, Any]:
+    """All metrics of one feature; ``test_x`` holds the feature's input columns, ``truth`` GT in [0, 1]."""
+    doc = feature.document
+    arch = Architecture(
+        int(doc["architecture"]["inputs"]), int(doc["architecture"]["layers"]), int(doc["architecture"]["units"])
+    )
+    x = test_x.to(torch.float32)
+    with torch.no_grad():
+        learned = _normalised(
+            feature.module.raw(x), float(doc["normaliser"]["min"]), float(doc["normaliser"]["max"]), clip
+        )
+        baseline = doc["baseline"]
+        randoms = [
+            _normalised(forward_raw(init_member(arch, int(seed)), x), lo, hi, clip)
+            for seed, lo, hi in zip(baseline["seeds"], baseline["min"], baseline["max"], strict=True)
+        ]
+    scores: dict[str, Any] = {}
+    for subset, mask in (("all", torch.ones_like(above)), ("above_table", above)):
+        g = truth[mask]
+        mse = _mse(learned[mask], g)
+        random = float(np.mean([_mse(r[mask], g) for r in randoms]))
+        scores[subset] = {
+            "states": int(mask.sum()),
+            "mse": mse,
+            "mse_random": random,
+            "mse_norm": mse / random if random > 0 else float("nan"),
+            "mse_zero": _mse(torch.zeros_like(g), g),
+            "mse_mean": _mse(torch.full_like(g, float(g.mean())) if len(g) else g, g),
+        }
+    return scores
+
+
+def aggregate(values: list[float]) -> dict[str, float]:
+    """Mean and standard error across seeds."""
+    array = np.asarray(values, dtype=float)
+    sem = float(array.std(ddof=1) / np.sqrt(len(array))) if len(array) > 1 else 0.0
+    return {"mean": float(array.mean()), "sem": sem, "n": len(array)}
