@@ -165,6 +165,9 @@ UrdfOption = Annotated[Path | None, typer.Option("--urdf", help="URDF file of an
 BaseOption = Annotated[str | None, typer.Option("--base", help="Root link of the chain (with --ee).")]
 EeOption = Annotated[str | None, typer.Option("--ee", help="End-effector link (default: the last movable frame).")]
 ThreadsOption = Annotated[int, typer.Option("--threads", help="torch threads (1 is fastest for these small tensors).")]
+AutoThreadsOption = Annotated[
+    int | None, typer.Option("--threads", help="torch threads (default: 1 for one network, 2 for ensembles of 4+).")
+]
 
 
 class Precision(StrEnum):
@@ -243,7 +246,7 @@ def learn_feature(
     equivalence_repeat: Annotated[int, typer.Option(help="Copies of every start-start/end-end tuple.")] = 5,
     equivalence_weight: Annotated[float, typer.Option(help="Loss weight of those tuples.")] = 10.0,
     selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate in subspace selection.")] = 10,
-    threads: ThreadsOption = 1,
+    threads: AutoThreadsOption = None,
 ) -> None:
     """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
     params = _parameters(locals())
@@ -279,7 +282,7 @@ def select_subspace(
     trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids.")] = None,
     seeds: Annotated[str, typer.Option("--seeds", "--seed", help="Seed(s) of the half splits: 0, 0,3,5 or 0-9.")] = "0",
     selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate.")] = 10,
-    threads: ThreadsOption = 1,
+    threads: AutoThreadsOption = None,
 ) -> None:
     """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
     params = _parameters(locals())

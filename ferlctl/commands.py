@@ -213,7 +213,7 @@ def learn_feature_command(
     candidates: str,
     subspace_from: Path | None,
     seeds: str,
-    threads: int,
+    threads: int | None,
     parameters: dict[str, object],
     **options: object,
 ) -> None:
@@ -229,9 +229,8 @@ def learn_feature_command(
         parse_subspace,
         write_feature,
     )
-    from ferlctl.runtime import set_threads
+    from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    set_threads(threads)
     data, _ = _learn_inputs(states)
     assert isinstance(data, StatesData)
     loaded = None
@@ -254,6 +253,7 @@ def learn_feature_command(
         seeds=parse_seeds(seeds),
         **options,  # type: ignore[arg-type]
     )
+    threads = set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     with progress_bar("learning") as update:
         learned = learn_features(data, opts, update)
     inputs = [states] + ([subspace_from] if subspace_from else [])
@@ -295,7 +295,7 @@ def select_subspace_command(
     *,
     candidates: str,
     seeds: str,
-    threads: int,
+    threads: int | None,
     parameters: dict[str, object],
     **options: object,
 ) -> None:
@@ -310,9 +310,8 @@ def select_subspace_command(
         select_subspaces,
         subspace_document,
     )
-    from ferlctl.runtime import set_threads
+    from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    set_threads(threads)
     data, _ = _learn_inputs(states)
     assert isinstance(data, StatesData)
     opts = LearnOptions(
@@ -322,6 +321,7 @@ def select_subspace_command(
         seeds=parse_seeds(seeds),
         **options,  # type: ignore[arg-type]
     )
+    set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     traces = {seed: choose_traces(data, opts, seed) for seed in opts.seeds}
     with progress_bar("selecting") as update:
         update("", 0, len(opts.candidates))

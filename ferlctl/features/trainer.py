@@ -124,6 +124,7 @@ class _MemberAdam:
         ]
         self.steps = [torch.zeros((), dtype=torch.float32) for _ in range(count)]
         self.counts = [0] * count
+        self.shared = torch.zeros((), dtype=torch.float32)
         self.layers = len(stack.params)
         #: whole stacked blocks, for steps in which every member moves with the same step count
         self.blocks = (stack.params, stack.grads, stack._views(stack.m, count), stack._views(stack.v, count))
@@ -132,17 +133,18 @@ class _MemberAdam:
         if bool(active.all()) and len(set(self.counts)) == 1:
             members = list(range(len(self.lists)))
             params, grads, avgs, sqs = self.blocks
-            steps = [self.steps[0]] * self.layers  # one counter serves all: they are equal
+            self.shared.fill_(self.counts[0] + 1)
+            steps = [self.shared] * self.layers  # one counter serves all: they are equal
         else:
             members = active.nonzero()[:, 0].tolist()
             params, grads, avgs, sqs, steps = [], [], [], [], []
             for e in members:
                 p, g, m, v = self.lists[e]
                 params, grads, avgs, sqs = params + p, grads + g, avgs + m, sqs + v
+                self.steps[e].fill_(self.counts[e] + 1)
                 steps += [self.steps[e]] * self.layers
         for e in members:
             self.counts[e] += 1
-        torch._foreach_add_([self.steps[e] for e in members], 1)
         torch._fused_adam_(
             params,
             grads,
