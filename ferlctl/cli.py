@@ -127,12 +127,12 @@ def ingest(
     ] = 1e-3,
     kind: Annotated[Kind, typer.Option(help="Feature traces or task demonstrations.")] = Kind.traces,
     order: Annotated[
-        Order,
+        Order | None,
         typer.Option(
             help="Feature value along a trace: increasing (low->high, as in the public FERL data) "
-            "or decreasing (high->low, the paper's prose)."
+            "or decreasing (high->low, the paper's prose). Default: as the annotations state, else increasing."
         ),
-    ] = Order.increasing,
+    ] = None,
     scene: Annotated[Path | None, typer.Option(help="Scene YAML with named objects (xyz).")] = None,
     salvage: Annotated[bool, typer.Option(help="Read a truncated recording as far as it is intact.")] = False,
 ) -> None:
@@ -152,7 +152,7 @@ def ingest(
         segments=segments,
         trim=trim,
         kind=kind.value,
-        order=order.value,
+        order=order.value if order else None,
         scene=scene,
         salvage=salvage,
     )
@@ -320,6 +320,63 @@ def apply(
     from ferlctl.commands import apply_command
 
     apply_command(feature_dir, states, output, clip=clip)
+
+
+@app.command("testset")
+def draw_testset(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Test-set Parquet to write.")],
+    scene: Annotated[Path | None, typer.Option(help="Scene YAML with the objects the ground truth needs.")] = None,
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    count: Annotated[int, typer.Option("-n", help="Number of test states.")] = 10_000,
+    seed: Annotated[int, typer.Option(help="Seed of the joint-angle draw.")] = 0,
+    above_table: Annotated[bool, typer.Option(help="Keep only states with the end effector above the table.")] = False,
+) -> None:
+    """Draw evaluation states: joint angles uniform in [0, 2pi), through the kinematics stage."""
+    from ferlctl.commands import testset_command
+
+    testset_command(output, scene=scene, robot=robot, urdf=urdf, count=count, seed=seed, above_table=above_table)
+
+
+@app.command()
+def evaluate(
+    feature_dirs: Annotated[list[Path], typer.Argument(help="FEATURE_DIRs (seeds x numbers of traces).")],
+    gt: Annotated[
+        str,
+        typer.Option(help="Ground truth: table, coffee, laptop, human, proxemics, between_objects or module:function."),
+    ],
+    testset: Annotated[Path, typer.Option(help="Test set from `ferlctl testset`.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="REPORT_DIR to write (report.json, report.html).")],
+    clip: Annotated[
+        bool, typer.Option(help="Clip normalised outputs to [0, 1], the feature's range by definition.")
+    ] = True,
+) -> None:
+    """MSE and MSE_norm of learned features against a ground truth, with the paper's figures."""
+    from ferlctl.commands import evaluate_command
+
+    evaluate_command(feature_dirs, output, gt=gt, testset=testset, clip=clip)
+
+
+@simulate_app.command("traces")
+def simulate_traces(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Recording to write (a directory for ros2).")],
+    gt: Annotated[str, typer.Option(help="Ground truth the simulated person teaches.")],
+    scene: Annotated[Path | None, typer.Option(help="Scene YAML with the objects the ground truth needs.")] = None,
+    count: Annotated[int, typer.Option("-n", help="Number of traces.")] = 20,
+    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
+    seed: Annotated[int, typer.Option(help="Seed of starts, noise and violations.")] = 0,
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    order: Annotated[
+        Order, typer.Option(help="Write traces high->low (decreasing, the paper's protocol) or low->high.")
+    ] = Order.decreasing,
+) -> None:
+    """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording."""
+    from ferlctl.commands import simulate_command
+
+    simulate_command(
+        output, gt=gt, scene=scene, count=count, fmt=fmt.value, seed=seed, robot=robot, urdf=urdf, order=order.value
+    )
 
 
 def main() -> None:

@@ -79,7 +79,15 @@ def ingest_command(
             f"{trace['trimmed_start']}+{trace['trimmed_end']}",
         )
     out.print(summary)
-    out.print(f"joints: {', '.join(result.dataset['joints'])}; order: {opts.order}; time: {opts.time}")
+    order = result.dataset["order"]
+    source = (
+        "stated by --order"
+        if opts.order
+        else "from the annotations"
+        if any(n.startswith("--order") for n in result.notes) or order != "increasing"
+        else "default"
+    )
+    out.print(f"joints: {', '.join(result.dataset['joints'])}; order: {order} ({source}); time: {opts.time}")
 
 
 def states_command(
@@ -399,4 +407,161 @@ def apply_command(feature_dir: Path, states: Path, output: Path, *, clip: bool) 
     out.print(
         f"{output}: {result.num_rows} values, mean {float(value.mean()):.4f}, "
         f"range [{float(value.min()):.4f}, {float(value.max()):.4f}]"
+    )
+
+
+def testset_command(
+    output: Path, *, scene: Path | None, robot: str | None, urdf: Path | None, count: int, seed: int, above_table: bool
+) -> None:
+    """Write an evaluation test set: uniform joint angles through the kinematics stage."""
+    import pyarrow as pa
+
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.evaluate.testset import make_testset
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.kinematics.states import robot_json
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+
+    set_threads(1)
+    model = RobotModel.load(robot, urdf)
+    objects = load_scene(scene).objects if scene else {}
+    x, layout = make_testset(model, objects, count, seed=seed, above_table=above_table)
+    import numpy as np
+
+    columns = {"trace": pa.array(np.zeros(len(x), np.int32)), "step": pa.array(np.arange(len(x), dtype=np.int32))}
+    columns |= {c: pa.array(x[:, i]) for i, c in enumerate(layout.columns)}
+    params = {
+        "scene": str(scene) if scene else None,
+        "robot": robot,
+        "urdf": str(urdf) if urdf else None,
+        "n": count,
+        "seed": seed,
+        "above_table": above_table,
+    }
+    meta = {
+        "states": {
+            "schema": "ferlctl.states",
+            "schema_version": 1,
+            "layout": layout.to_json(),
+            "robot": robot_json(model),
+            "dtype": "float64",
+            "scene": {k: list(v) for k, v in objects.items()},
+        },
+        "testset": {"n": count, "seed": seed, "above_table": above_table, "angles": "uniform [0, 2pi)"},
+        "provenance": provenance("testset", [p for p in (scene, urdf) if p], params),
+    }
+    write_table(output, pa.table(columns), meta)
+    z = x[:, layout.columns.index(f"{layout.ee_frame}.z")]
+    out.print(
+        f"{output}: {len(x)} test states of {len(layout.columns)} columns, "
+        f"{int((z > 0).sum())} with the end effector above the table"
+    )
+
+
+def evaluate_command(feature_dirs: list[Path], output: Path, *, gt: str, testset: Path, clip: bool) -> None:
+    """Score features against a ground truth on a test set; write report.json and report.html."""
+    import json
+
+    from ferlctl.artefacts import atomic_directory, provenance, read_table
+    from ferlctl.evaluate.evaluate import TestSet, evaluate_features, feature_summary
+    from ferlctl.evaluate.report import build_figures, render
+    from ferlctl.features.groundtruth import resolve
+    from ferlctl.runtime import set_threads
+
+    set_threads(1)
+    resolve(gt)
+    table, meta = read_table(testset, "test set", ("states",))
+    tests = TestSet.from_table(table, meta)
+    with progress_bar("evaluating") as update:
+        update("", 0, 1)
+        results, truth, groups = evaluate_features(feature_dirs, gt, tests, clip=clip)
+        figures = build_figures(results, truth, tests, gt, groups)
+        update("", 1, 1)
+    z = tests.column(f"{tests.layout.ee_frame}.z")
+    report = {
+        "schema": "ferlctl.report",
+        "schema_version": 1,
+        "ground_truth": gt,
+        "clip": clip,
+        "testset": {"path": str(testset), "states": len(tests.x), "above_table": int((z > 0).sum())},
+        "features": [feature_summary(r) for r in results],
+        "groups": groups,
+        "provenance": provenance("evaluate", [testset, *feature_dirs], {"gt": gt, "clip": clip}),
+    }
+    with atomic_directory(output) as tmp:
+        (tmp / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+        (tmp / "report.html").write_text(render(report, figures))
+    summary = Table(
+        title=f"{gt}: {len(results)} feature(s) on {len(tests.x)} test states (clip {'on' if clip else 'off'})"
+    )
+    for column in ("traces", "features", "MSE", "MSE_norm", "MSE const 0", "MSE_norm above table"):
+        summary.add_column(column, justify="right")
+    for n, g in groups.items():
+        a, b = g["all"], g["above_table"]
+        summary.add_row(
+            n,
+            str(a["mse"]["n"]),
+            f"{a['mse']['mean']:.4f} +- {a['mse']['sem']:.4f}",
+            f"{a['mse_norm']['mean']:.4f} +- {a['mse_norm']['sem']:.4f}",
+            f"{a['mse_zero']['mean']:.4f}",
+            f"{b['mse_norm']['mean']:.4f}",
+        )
+    out.print(summary)
+    out.print(f"report: {output / 'report.html'}")
+
+
+def simulate_command(
+    output: Path,
+    *,
+    gt: str,
+    scene: Path | None,
+    count: int,
+    fmt: str,
+    seed: int,
+    robot: str | None,
+    urdf: Path | None,
+    order: str,
+) -> None:
+    """Simulate feature traces and write them as a recording with annotations."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+    from ferlctl.simulate import simulate_traces
+
+    set_threads(1)
+    model = RobotModel.load(robot, urdf)
+    objects = load_scene(scene).objects if scene else {}
+    traces = simulate_traces(model, objects, gt, count, seed=seed)
+    if order == "increasing":
+        traces = [t[::-1] for t in traces]
+    session = Session(
+        traces, model.joint_names, hold=5, order=order, objects=[{k: list(v) for k, v in objects.items()}] * len(traces)
+    )
+    output.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=output.parent))
+    try:
+        target = staging / output.name
+        if fmt == "ros1":
+            write_ros1(target, session)
+        elif fmt == "ros2":
+            write_rosbag2(target, session)
+        else:
+            write_mcap(target, session)
+        if output.is_dir():
+            shutil.rmtree(output)
+        elif output.exists():
+            output.unlink()
+        target.replace(output)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    lengths = [len(t) for t in traces]
+    out.print(
+        f"{output}: {len(traces)} simulated {gt} traces ({order}), {min(lengths)}-{max(lengths)} states each, "
+        f"{fmt} with /ferl/annotations"
     )

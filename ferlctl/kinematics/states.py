@@ -47,8 +47,8 @@ def object_positions(
     traces: list[dict[str, Any]], scene: Scene | None, dataset_objects: list[str], where: str
 ) -> tuple[list[str], np.ndarray]:
     """Object order (scene first) and per-trace positions (N, O, 3): the traces' overrides win."""
-    names = list(scene.objects) if scene else list(dataset_objects)
-    names += [n for t in traces for n in t.get("objects", {}) if n not in names]
+    first = list(scene.objects) if scene else list(dataset_objects)
+    names = list(dict.fromkeys([*first, *(n for t in traces for n in t.get("objects", {}))]))
     positions = np.empty((len(traces), len(names), 3))
     for k, trace in enumerate(traces):
         merged = {**(scene.objects if scene else {}), **{n: tuple(v) for n, v in trace.get("objects", {}).items()}}

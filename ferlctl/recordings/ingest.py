@@ -39,7 +39,7 @@ class IngestOptions:
     segments: Path | None = None
     trim: float = 1e-3
     kind: str = "traces"
-    order: str = "increasing"
+    order: str | None = None  # None: as the annotations say, else increasing
     scene: Scene | None = None
     salvage: bool = False
 
@@ -204,17 +204,25 @@ def ingest(
                     "trimmed_start": lead,
                     "trimmed_end": trail,
                     "objects": {k: list(v) for k, v in objects.items()},
+                    "_order": segment.order,
                 }
             )
     assert names is not None
-    object_names = list(options.scene.objects) if options.scene else []
-    object_names += [n for t in traces for n in t["objects"] if n not in object_names]
+    stated = {t.pop("_order") for t in traces} - {None}
+    if len(stated) > 1:
+        msg = "the annotations state both increasing and decreasing traces; ingest them separately"
+        raise RecordingError(msg)
+    if options.order is not None and stated and stated != {options.order}:
+        notes.append(f"--order {options.order} overrides the annotations' {stated.pop()}")
+    order = options.order or (stated.pop() if stated else "increasing")
+    scene_names = list(options.scene.objects) if options.scene else []
+    object_names = list(dict.fromkeys([*scene_names, *(n for t in traces for n in t["objects"])]))
     table = _table(columns, joint_rows, names, have_header=have_header)
     dataset = {
         "schema": "ferlctl.traces",
         "schema_version": SCHEMA_VERSION,
         "kind": options.kind,
-        "order": options.order,
+        "order": order,
         "joints": names,
         "units": "rad",
         "time_basis": options.time,

@@ -28,6 +28,7 @@ class Segment:
     objects: Objects = field(default_factory=dict)
     trimmed_start: int = 0
     trimmed_end: int = 0
+    order: str | None = None
 
 
 def _label(value: object, what: str, where: str) -> float | None:
@@ -42,6 +43,15 @@ def _label(value: object, what: str, where: str) -> float | None:
         msg = f"{where}: {what} {label} is outside [0, 1]"
         raise RecordingError(msg)
     return label
+
+
+def _order(value: object, where: str) -> str | None:
+    if value is None:
+        return None
+    if value in {"increasing", "decreasing"}:
+        return str(value)
+    msg = f"{where}: annotation order {value!r} is neither increasing nor decreasing"
+    raise RecordingError(msg)
 
 
 def _select(times: np.ndarray, start_ns: int, end_ns: int, trace: int, where: str) -> tuple[int, int]:
@@ -115,6 +125,7 @@ def from_annotations(
                 _label(start.get("start_label", end.get("start_label")), "start_label", where),
                 _label(end.get("end_label", start.get("end_label")), "end_label", where),
                 objects,
+                order=_order(start.get("order"), where),
             )
         )
     return segments, cut_off

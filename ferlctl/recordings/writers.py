@@ -35,6 +35,7 @@ class Session:
     start_labels: list[float | None] = field(default_factory=list)
     end_labels: list[float | None] = field(default_factory=list)
     objects: list[dict[str, list[float]] | None] = field(default_factory=list)
+    order: str | None = None  # stated in every trace_start event when given
 
     def timeline(self) -> tuple[np.ndarray, np.ndarray, list[tuple[int, str]]]:
         """Message times (ns), positions (M, J) and annotation events (time, JSON text)."""
@@ -53,6 +54,8 @@ class Session:
                 end["end_label"] = self.end_labels[k]
             if k < len(self.objects) and self.objects[k]:
                 start["objects"] = self.objects[k]
+            if self.order is not None:
+                start["order"] = self.order
             events += [
                 (self.start_ns + first * step, json.dumps(start)),
                 (self.start_ns + last * step, json.dumps(end)),

@@ -123,6 +123,7 @@ def test_annotations_segment_and_carry_labels_and_objects(tmp_path: Path, kind: 
     assert [t["end_label"] for t in result.traces] == [None, 0.1, 0.0]
     assert result.traces[0]["objects"] == {"laptop": [-0.6, 0.1, 0.0]}
     assert result.traces[1]["objects"] == {}
+    assert result.dataset["objects"] == ["laptop"]
 
 
 @pytest.mark.parametrize("kind", ["ros1", "ros2-sqlite3", "mcap-json"])
