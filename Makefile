@@ -19,6 +19,7 @@ demo: $(STAMP)
 	bash examples/demo.sh $(OUT)
 
 test: $(STAMP)
+	bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)

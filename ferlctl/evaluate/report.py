@@ -183,7 +183,10 @@ Compare with the constant predictors: MSE_norm alone flatters features that are 
 {blocks}
 <details><summary>report.json</summary><pre>{html.escape(json.dumps(report["groups"], indent=1))}</pre></details>
 <script>
+var errors = 0;
+window.addEventListener("error", function () {{ errors += 1; document.body.setAttribute("data-errors", String(errors)); }}, true);
 window.addEventListener("load", function () {{
+  document.body.setAttribute("data-errors", String(errors));
   var images = Array.prototype.slice.call(document.images);
   var ok = images.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
   document.body.setAttribute("data-figures-loaded", String(ok));
