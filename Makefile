@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= build/demo
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench experiments clean
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
@@ -25,6 +25,9 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check ferlctl tests benchmarks
 	$(BIN)/mypy
+
+experiments: $(STAMP)
+	$(MAKE) -f examples/experiments.mk $(filter-out experiments,$(MAKECMDGOALS))
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -184,7 +184,10 @@ Compare with the constant predictors: MSE_norm alone flatters features that are 
 <details><summary>report.json</summary><pre>{html.escape(json.dumps(report["groups"], indent=1))}</pre></details>
 <script>
 var errors = 0;
-window.addEventListener("error", function () {{ errors += 1; document.body.setAttribute("data-errors", String(errors)); }}, true);
+window.addEventListener("error", function () {{
+  errors += 1;
+  document.body.setAttribute("data-errors", String(errors));
+}}, true);
 window.addEventListener("load", function () {{
   document.body.setAttribute("data-errors", String(errors));
   var images = Array.prototype.slice.call(document.images);

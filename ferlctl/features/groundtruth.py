@@ -4,7 +4,8 @@ Each takes the (B, D) raw states of a :class:`StateLayout` and returns (B,) unno
 :func:`evaluate_gt` normalises by the maximum over the evaluation set, as the paper does. They are
 batched and differentiable, so the simulated teacher can follow their gradients.
 
-Users register their own: ``--gt module.path:function`` (a callable ``(states, layout) -> values``).
+Users register their own: ``--gt module.path:function`` (a callable ``(states, layout) -> values``),
+or by name through the ``ferlctl.ground_truths`` entry-point group of their package.
 """
 
 from __future__ import annotations
@@ -91,6 +92,7 @@ def between_objects(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
     return torch.clamp(-torch.minimum(d_obj, d_between), min=0.0)
 
 
+ENTRY_POINT_GROUP = "ferlctl.ground_truths"
 BUILTIN: dict[str, Callable[[torch.Tensor, StateLayout], torch.Tensor]] = {
     "table": table,
     "coffee": coffee,
@@ -114,6 +116,11 @@ def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
     """A built-in ground truth by name, or a user's ``package.module:function``."""
     if name in BUILTIN:
         return BUILTIN[name]
+    from importlib.metadata import entry_points
+
+    registered = {e.name: e for e in entry_points(group=ENTRY_POINT_GROUP)}
+    if name in registered:
+        return registered[name].load()  # type: ignore[no-any-return]
     if ":" in name:
         module_name, _, attribute = name.partition(":")
         try:

@@ -250,3 +250,20 @@ def test_evaluate_bad_input(table_run: tuple[Path, list[Path], Path], tmp_path: 
         "no object 'laptop'",
     )
     assert not (tmp_path / "r").exists()
+
+
+def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ferlctl.errors import UsageError
+    from ferlctl.features.groundtruth import resolve
+
+    (tmp_path / "lab_features.py").write_text(
+        "def shelf(states, layout):\n"
+        "    return (states[:, layout.columns.index(layout.ee_frame + '.z')] - 0.4).abs()\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    layout = RawStateBuilder(RobotModel.load(), []).layout
+    states = RawStateBuilder(RobotModel.load(), [])(torch.zeros(3, 7, dtype=torch.float64))
+    values = evaluate_gt("lab_features:shelf", states, layout)
+    assert torch.allclose(values, torch.ones(3, dtype=torch.float64))
+    with pytest.raises(UsageError, match="cannot import"):
+        resolve("lab_features:nope")
