@@ -205,6 +205,18 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
+def _learn_options(candidates: str, seeds: str, **options: object) -> object:
+    """LearnOptions from the command line's candidate list and seeds (shared by learn and select)."""
+    from ferlctl.features.learn import DEFAULT_CANDIDATES, LearnOptions, parse_subspace
+
+    names = candidates.split(",") if candidates else list(DEFAULT_CANDIDATES)
+    return LearnOptions(
+        candidates=tuple(tuple(parse_subspace(c)) for c in names),
+        seeds=parse_seeds(seeds),
+        **options,  # type: ignore[arg-type]
+    )
+
+
 def _learn_inputs(states: Path) -> tuple[object, dict[str, object]]:
     from ferlctl.artefacts import read_table
     from ferlctl.features.learn import StatesData
@@ -229,7 +241,6 @@ def learn_feature_command(
     from ferlctl.artefacts import atomic_directory, provenance, read_json
     from ferlctl.errors import UsageError
     from ferlctl.features.learn import (
-        DEFAULT_CANDIDATES,
         LearnOptions,
         StatesData,
         feature_json,
@@ -253,14 +264,8 @@ def learn_feature_command(
             raise UsageError(msg)
     else:
         groups = None if subspace == "auto" else parse_subspace(subspace)
-    opts = LearnOptions(
-        subspace=groups,
-        candidates=tuple(tuple(parse_subspace(c)) for c in candidates.split(","))
-        if candidates
-        else tuple((c,) for c in DEFAULT_CANDIDATES),
-        seeds=parse_seeds(seeds),
-        **options,  # type: ignore[arg-type]
-    )
+    opts = _learn_options(candidates, seeds, subspace=groups, **options)
+    assert isinstance(opts, LearnOptions)
     threads = set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     with progress_bar("learning") as update:
         learned = learn_features(data, opts, update)
@@ -310,11 +315,9 @@ def select_subspace_command(
     """Run the subspace-selection heuristic alone and write SUBSPACE.json."""
     from ferlctl.artefacts import provenance, write_json
     from ferlctl.features.learn import (
-        DEFAULT_CANDIDATES,
         LearnOptions,
         StatesData,
         choose_traces,
-        parse_subspace,
         select_subspaces,
         subspace_document,
     )
@@ -322,13 +325,8 @@ def select_subspace_command(
 
     data, _ = _learn_inputs(states)
     assert isinstance(data, StatesData)
-    opts = LearnOptions(
-        candidates=tuple(tuple(parse_subspace(c)) for c in candidates.split(","))
-        if candidates
-        else tuple((c,) for c in DEFAULT_CANDIDATES),
-        seeds=parse_seeds(seeds),
-        **options,  # type: ignore[arg-type]
-    )
+    opts = _learn_options(candidates, seeds, **options)
+    assert isinstance(opts, LearnOptions)
     set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     traces = {seed: choose_traces(data, opts, seed) for seed in opts.seeds}
     with progress_bar("selecting") as update:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Iterator
     from pathlib import Path
 
     from rosbags.typesys.store import Typestore
@@ -66,6 +67,18 @@ class Session:
         return times, np.concatenate(rows), events
 
 
+def _interleaved(session: Session, *, annotations: bool) -> Iterator[tuple[int, np.ndarray | None, str | None]]:
+    """(time, joint positions, None) for every joint message and (time, None, JSON) for every annotation,
+    in recording order (an annotation goes before the joint message it shares a stamp with)."""
+    times, positions, events = session.timeline()
+    pending = sorted(events) if annotations else []
+    for stamp, q in zip(times.tolist(), positions, strict=True):
+        while pending and pending[0][0] <= stamp:
+            at, text = pending.pop(0)
+            yield at, None, text
+        yield stamp, q, None
+
+
 def _typestore() -> Typestore:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -100,22 +113,22 @@ def write_ros1(
     from rosbags.rosbag1 import Writer
 
     store = _typestore()
-    times, positions, events = session.timeline()
     msgtype = "kinova_msgs/msg/JointAngles" if joint_angles else "sensor_msgs/msg/JointState"
     with Writer(path) as writer:
         conn = writer.add_connection(topic, msgtype, typestore=store)
         notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
-        pending = sorted(events) if annotations else []
-        for stamp, q in zip(times.tolist(), positions, strict=True):
-            while pending and pending[0][0] <= stamp and notes is not None:
-                at, text = pending.pop(0)
-                writer.write(notes, at, store.serialize_ros1(_string(store, text), "std_msgs/msg/String"))
-            if joint_angles:
+        for stamp, q, text in _interleaved(session, annotations=annotations):
+            if q is None:
+                assert notes is not None
+                assert text is not None
+                writer.write(notes, stamp, store.serialize_ros1(_string(store, text), "std_msgs/msg/String"))
+            elif joint_angles:
                 degrees = np.degrees(q).astype(np.float32)
                 msg = store.types[msgtype](**{f"joint{i + 1}": float(v) for i, v in enumerate(degrees)})
+                writer.write(conn, stamp, store.serialize_ros1(msg, msgtype))
             else:
                 msg = _joint_state(store, session.joint_names, q, stamp)
-            writer.write(conn, stamp, store.serialize_ros1(msg, msgtype))
+                writer.write(conn, stamp, store.serialize_ros1(msg, msgtype))
 
 
 def write_rosbag2(
@@ -125,18 +138,18 @@ def write_rosbag2(
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     store = _typestore()
-    times, positions, events = session.timeline()
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
         conn = writer.add_connection(topic, "sensor_msgs/msg/JointState", typestore=store)
         notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
-        pending = sorted(events) if annotations else []
-        for stamp, q in zip(times.tolist(), positions, strict=True):
-            while pending and pending[0][0] <= stamp and notes is not None:
-                at, text = pending.pop(0)
-                writer.write(notes, at, store.serialize_cdr(_string(store, text), "std_msgs/msg/String"))
-            msg = _joint_state(store, session.joint_names, q, stamp)
-            writer.write(conn, stamp, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+        for stamp, q, text in _interleaved(session, annotations=annotations):
+            if q is None:
+                assert notes is not None
+                assert text is not None
+                writer.write(notes, stamp, store.serialize_cdr(_string(store, text), "std_msgs/msg/String"))
+            else:
+                msg = _joint_state(store, session.joint_names, q, stamp)
+                writer.write(conn, stamp, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
 
 
 def write_mcap(
@@ -146,7 +159,6 @@ def write_mcap(
     from mcap.writer import Writer
 
     store = _typestore()
-    times, positions, events = session.timeline()
     with path.open("wb") as handle:
         writer = Writer(handle)
         writer.start(profile="ros2" if encoding == "cdr" else "", library="ferlctl")
@@ -164,12 +176,12 @@ def write_mcap(
         def payload(msg: Any, msgtype: str, plain: dict[str, Any]) -> bytes:
             return bytes(store.serialize_cdr(msg, msgtype)) if encoding == "cdr" else json.dumps(plain).encode()
 
-        pending = sorted(events) if annotations else []
-        for seq, (stamp, q) in enumerate(zip(times.tolist(), positions, strict=True)):
-            while pending and pending[0][0] <= stamp:
-                at, text = pending.pop(0)
+        for seq, (stamp, q, text) in enumerate(_interleaved(session, annotations=annotations)):
+            if q is None:
+                assert text is not None
                 data = payload(_string(store, text), "std_msgs/msg/String", {"data": text})
-                writer.add_message(note_channel, log_time=at, data=data, publish_time=at)
+                writer.add_message(note_channel, log_time=stamp, data=data, publish_time=stamp)
+                continue
             plain = {
                 "header": {"stamp": {"sec": stamp // 1_000_000_000, "nanosec": stamp % 1_000_000_000}, "frame_id": ""},
                 "name": session.joint_names,
