@@ -118,15 +118,17 @@ def run() -> None:
         learn_features(laptop, LearnOptions(subspace=["positions"], traces=10, seeds=tuple(range(10))))
         print(f"laptop, ensemble of 10 seeds, each its own 10 traces, 2 threads: {time.perf_counter() - start:.2f} s")
         torch.set_num_threads(1)
-        print("\nsubspace selection at 10 traces, 10 seeds: picks of the ground truth's subspace")
-        total = 0
-        for name, data in datasets.items():
-            options = LearnOptions(traces=10, seeds=tuple(range(10)))
-            picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
-            right = sum(p.chosen == SUBSPACE_OF[FEATURES[name][0]] for p in picks)
-            total += right
-            print(f"  {name:<16}{right}/10 ({SUBSPACE_OF[FEATURES[name][0]]})")
-        print(f"  overall {total}/40 ({total / 40:.0%}; the paper reports about 85%)")
+        for folds in (1, 2):
+            label = "the paper's single split" if folds == 1 else "both halves held out in turn (default)"
+            print(f"\nsubspace selection at 10 traces, 10 seeds, {label}: picks of the ground truth's subspace")
+            total = 0
+            for name, data in datasets.items():
+                options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds)
+                picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
+                right = sum(p.chosen == SUBSPACE_OF[FEATURES[name][0]] for p in picks)
+                total += right
+                print(f"  {name:<16}{right}/10 ({SUBSPACE_OF[FEATURES[name][0]]})")
+            print(f"  overall {total}/40 ({total / 40:.0%}; the paper reports about 85%)")
         print("\nMSE_norm at 10 traces, 3 seeds, 10,000 uniform test states (mean +- s.e.)")
         print(f"{'feature':<16}{'known subspace':>18}{'clipped':>18}{'auto subspace':>18}{'authors':>10}")
         for name, data in datasets.items():

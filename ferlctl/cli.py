@@ -246,6 +246,9 @@ def learn_feature(
     equivalence_repeat: Annotated[int, typer.Option(help="Copies of every start-start/end-end tuple.")] = 5,
     equivalence_weight: Annotated[float, typer.Option(help="Loss weight of those tuples.")] = 10.0,
     selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate in subspace selection.")] = 10,
+    selection_folds: Annotated[
+        int, typer.Option(help="1: the paper's single half split; 2: both halves held out in turn.")
+    ] = 2,
     threads: AutoThreadsOption = None,
 ) -> None:
     """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
@@ -266,6 +269,7 @@ def learn_feature(
         trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
         config=TrainConfig(layers=layers, units=units, epochs=epochs, batch=batch, lr=lr, weight_decay=weight_decay),
         selection_epochs=selection_epochs,
+        selection_folds=selection_folds,
         repeat=equivalence_repeat,
         equivalence_weight=equivalence_weight,
     )
@@ -282,6 +286,9 @@ def select_subspace(
     trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids.")] = None,
     seeds: Annotated[str, typer.Option("--seeds", "--seed", help="Seed(s) of the half splits: 0, 0,3,5 or 0-9.")] = "0",
     selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate.")] = 10,
+    selection_folds: Annotated[
+        int, typer.Option(help="1: the paper's single half split; 2: both halves held out in turn.")
+    ] = 2,
     threads: AutoThreadsOption = None,
 ) -> None:
     """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
@@ -298,6 +305,7 @@ def select_subspace(
         traces=traces,
         trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
         selection_epochs=selection_epochs,
+        selection_folds=selection_folds,
     )
 
 

@@ -260,6 +260,15 @@ def test_select_subspace_then_reuse_and_artefacts(coffee_states: Path, tmp_path:
     assert doc["choice"]["groups"] == ["ee_rotation"]  # coffee lives in the EE orientation
     assert {s["seed"] for s in doc["per_seed"]} == {0, 1}
     assert all(set(s["held_out_loss"]) == {"positions", "ee_rotation"} for s in doc["per_seed"])
+    assert doc["selection_folds"] == 2
+    assert all(s["folds"] == 2 for s in doc["per_seed"])
+    single = tmp_path / "single.json"
+    assert run_cli("select-subspace", coffee_states, "--traces", "8", "--selection-folds", "1", "-o", single).code == 0
+    paper = json.loads(single.read_text())
+    assert paper["per_seed"][0]["folds"] == 1
+    # the first fold is the paper's split: the same halves in both documents
+    assert paper["per_seed"][0]["train_traces"] == doc["per_seed"][0]["train_traces"]
+    assert paper["per_seed"][0]["held_out_loss"] != doc["per_seed"][0]["held_out_loss"]
     feature = tmp_path / "feat"
     learned = run_cli(
         "learn-feature",
