@@ -141,6 +141,7 @@ class Selection:
             "test_traces": self.test_traces,
             "held_out_loss": self.scores,
             "chosen": self.chosen,
+            "folds": self.folds,
         }
 
 
