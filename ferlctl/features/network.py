@@ -11,7 +11,6 @@ import itertools
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
 from ferlctl.errors import ArtefactError
@@ -108,7 +107,3 @@ def load_weights(path: str, arch: Architecture) -> list[torch.Tensor]:
         params += [weight, bias.reshape(1, fan_out)]
     return params
 
-
-def as_numpy(params: list[torch.Tensor]) -> list[np.ndarray]:
-    """Plain arrays, e.g. to compare two trainings bit for bit."""
-    return [p.detach().cpu().numpy() for p in params]
