@@ -538,8 +538,28 @@ def simulate_command(
     traces = simulate_traces(model, objects, gt, count, seed=seed)
     if order == "increasing":
         traces = [t[::-1] for t in traces]
+    from ferlctl import __version__
+    from ferlctl.artefacts import sha256_path
+
+    record = {
+        "stage": "simulate traces",
+        "ferlctl_version": __version__,
+        "ground_truth": gt,
+        "seed": str(seed),
+        "traces": str(count),
+        "order": order,
+        "robot": model.source,
+        "urdf_sha256": model.urdf_sha256,
+        "scene": str(scene) if scene else "",
+        "scene_sha256": sha256_path(scene) if scene else "",
+    }
     session = Session(
-        traces, model.joint_names, hold=5, order=order, objects=[{k: list(v) for k, v in objects.items()}] * len(traces)
+        traces,
+        model.joint_names,
+        hold=5,
+        order=order,
+        provenance=record,
+        objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
     )
     output.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=output.parent))

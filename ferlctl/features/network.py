@@ -106,4 +106,3 @@ def load_weights(path: str, arch: Architecture) -> list[torch.Tensor]:
             raise ArtefactError(msg)
         params += [weight, bias.reshape(1, fan_out)]
     return params
-

@@ -37,6 +37,7 @@ class Session:
     end_labels: list[float | None] = field(default_factory=list)
     objects: list[dict[str, list[float]] | None] = field(default_factory=list)
     order: str | None = None  # stated in every trace_start event when given
+    provenance: dict[str, str] = field(default_factory=dict)  # MCAP metadata / rosbag2 custom_data
 
     def timeline(self) -> tuple[np.ndarray, np.ndarray, list[tuple[int, str]]]:
         """Message times (ns), positions (M, J) and annotation events (time, JSON text)."""
@@ -140,6 +141,8 @@ def write_rosbag2(
     store = _typestore()
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
+        for key, value in session.provenance.items():
+            writer.set_custom_data(f"ferlctl.{key}", value)
         conn = writer.add_connection(topic, "sensor_msgs/msg/JointState", typestore=store)
         notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
         for stamp, q, text in _interleaved(session, annotations=annotations):
@@ -191,4 +194,6 @@ def write_mcap(
             }
             data = payload(_joint_state(store, session.joint_names, q, stamp), "sensor_msgs/msg/JointState", plain)
             writer.add_message(joint_channel, log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+        if session.provenance:
+            writer.add_metadata("ferlctl", session.provenance)
         writer.finish()  # type: ignore[no-untyped-call]

@@ -104,6 +104,12 @@ def test_simulation_is_deterministic(tmp_path: Path) -> None:
             run_cli("simulate", "traces", "--gt", "coffee", "-n", "3", "--seed", "2", "-o", tmp_path / name).code == 0
         )
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+    from mcap.reader import make_reader
+
+    with (tmp_path / "a.mcap").open("rb") as handle:
+        (record,) = [m for m in make_reader(handle).iter_metadata() if m.name == "ferlctl"]
+    assert record.metadata["ground_truth"] == "coffee"
+    assert record.metadata["seed"] == "2"
 
 
 def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str]) -> Path:
@@ -257,8 +263,7 @@ def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pyte
     from ferlctl.features.groundtruth import resolve
 
     (tmp_path / "lab_features.py").write_text(
-        "def shelf(states, layout):\n"
-        "    return (states[:, layout.columns.index(layout.ee_frame + '.z')] - 0.4).abs()\n"
+        "def shelf(states, layout):\n    return (states[:, layout.columns.index(layout.ee_frame + '.z')] - 0.4).abs()\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     layout = RawStateBuilder(RobotModel.load(), []).layout
