@@ -217,6 +217,24 @@ def kinematics_check(
     kinematics_check_command(against, robot=robot, urdf=urdf, base=base, ee=ee, dtype=dtype.value, tolerance=tolerance)
 
 
+TracesOption = Annotated[int | None, typer.Option(help="Sample this many traces (per seed).")]
+TraceIdsOption = Annotated[str | None, typer.Option(help="Comma-separated trace ids to train on.")]
+SeedsOption = Annotated[
+    str, typer.Option("--seeds", "--seed", help="Seed(s): 0, 0,3,5 or 0-9; several train as one ensemble.")
+]
+CandidatesOption = Annotated[
+    str, typer.Option(help="Comma-separated candidate subspaces (groups joined by +) for automatic selection.")
+]
+SelectionEpochsOption = Annotated[int, typer.Option(help="Epochs per candidate in subspace selection.")]
+SelectionFoldsOption = Annotated[
+    int, typer.Option(help="1: the paper's single half split; 2: both halves held out in turn.")
+]
+
+
+def _trace_ids(text: str | None) -> list[int] | None:
+    return [int(t) for t in text.split(",") if t.strip()] if text else None
+
+
 @app.command("learn-feature")
 def learn_feature(
     states: Annotated[Path, typer.Argument(help="States Parquet from `ferlctl states`.")],
@@ -226,17 +244,13 @@ def learn_feature(
     subspace: Annotated[
         str, typer.Option(help="'auto' (held-out selection) or column groups, e.g. positions or positions+ee_rotation.")
     ] = "auto",
-    candidates: Annotated[
-        str, typer.Option(help="Comma-separated candidate subspaces for --subspace auto.")
-    ] = "positions,ee_rotation",
+    candidates: CandidatesOption = "positions,ee_rotation",
     subspace_from: Annotated[
         Path | None, typer.Option(help="Reuse the choice in a SUBSPACE.json from `select-subspace`.")
     ] = None,
-    traces: Annotated[int | None, typer.Option(help="Sample this many traces (per seed).")] = None,
-    trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids to train on.")] = None,
-    seeds: Annotated[
-        str, typer.Option("--seeds", "--seed", help="Seed(s): 0, 0,3,5 or 0-9; several train as one ensemble.")
-    ] = "0",
+    traces: TracesOption = None,
+    trace_ids: TraceIdsOption = None,
+    seeds: SeedsOption = "0",
     layers: Annotated[int, typer.Option(help="Hidden layers.")] = 2,
     units: Annotated[int, typer.Option(help="Units per hidden layer.")] = 64,
     epochs: Annotated[int, typer.Option(help="Training epochs.")] = 100,
@@ -245,10 +259,8 @@ def learn_feature(
     weight_decay: Annotated[float, typer.Option(help="Adam (L2) weight decay.")] = 1e-3,
     equivalence_repeat: Annotated[int, typer.Option(help="Copies of every start-start/end-end tuple.")] = 5,
     equivalence_weight: Annotated[float, typer.Option(help="Loss weight of those tuples.")] = 10.0,
-    selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate in subspace selection.")] = 10,
-    selection_folds: Annotated[
-        int, typer.Option(help="1: the paper's single half split; 2: both halves held out in turn.")
-    ] = 2,
+    selection_epochs: SelectionEpochsOption = 10,
+    selection_folds: SelectionFoldsOption = 2,
     threads: AutoThreadsOption = None,
 ) -> None:
     """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
@@ -266,7 +278,7 @@ def learn_feature(
         threads=threads,
         parameters=params,
         traces=traces,
-        trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
+        trace_ids=_trace_ids(trace_ids),
         config=TrainConfig(layers=layers, units=units, epochs=epochs, batch=batch, lr=lr, weight_decay=weight_decay),
         selection_epochs=selection_epochs,
         selection_folds=selection_folds,
@@ -279,16 +291,12 @@ def learn_feature(
 def select_subspace(
     states: Annotated[Path, typer.Argument(help="States Parquet from `ferlctl states`.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="SUBSPACE.json to write.")],
-    candidates: Annotated[
-        str, typer.Option(help="Comma-separated candidate subspaces (groups joined by +).")
-    ] = "positions,ee_rotation",
-    traces: Annotated[int | None, typer.Option(help="Sample this many traces (per seed).")] = None,
-    trace_ids: Annotated[str | None, typer.Option(help="Comma-separated trace ids.")] = None,
-    seeds: Annotated[str, typer.Option("--seeds", "--seed", help="Seed(s) of the half splits: 0, 0,3,5 or 0-9.")] = "0",
-    selection_epochs: Annotated[int, typer.Option(help="Epochs per candidate.")] = 10,
-    selection_folds: Annotated[
-        int, typer.Option(help="1: the paper's single half split; 2: both halves held out in turn.")
-    ] = 2,
+    candidates: CandidatesOption = "positions,ee_rotation",
+    traces: TracesOption = None,
+    trace_ids: TraceIdsOption = None,
+    seeds: SeedsOption = "0",
+    selection_epochs: SelectionEpochsOption = 10,
+    selection_folds: SelectionFoldsOption = 2,
     threads: AutoThreadsOption = None,
 ) -> None:
     """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
@@ -303,7 +311,7 @@ def select_subspace(
         threads=threads,
         parameters=params,
         traces=traces,
-        trace_ids=[int(t) for t in trace_ids.split(",") if t.strip()] if trace_ids else None,
+        trace_ids=_trace_ids(trace_ids),
         selection_epochs=selection_epochs,
         selection_folds=selection_folds,
     )

@@ -81,12 +81,14 @@ def build_states(
         raise KinematicsError(msg)
     names, per_trace = object_positions(traces, scene, dataset.get("objects", []), where)
     trace_ids = frame.column("trace").to_numpy()
-    index = {int(t["trace"]): k for k, t in enumerate(traces)}
-    unknown = sorted(set(np.unique(trace_ids).tolist()) - set(index))
+    known = np.array([int(t["trace"]) for t in traces], dtype=np.int64)
+    unknown = sorted(set(np.unique(trace_ids).tolist()) - set(known.tolist()))
     if unknown:
         msg = f"{where}: rows of trace(s) {unknown} have no entry in the traces metadata"
         raise KinematicsError(msg)
-    objects = per_trace[np.vectorize(index.__getitem__)(trace_ids)] if len(trace_ids) else None
+    order = np.argsort(known)
+    entry = order[np.searchsorted(known, trace_ids, sorter=order)]  # metadata entry of every row
+    objects = per_trace[entry] if len(trace_ids) else None
     builder = RawStateBuilder(model, names)
     states = builder.build(q, objects, dtype=dtype, progress=progress)
     columns = {"trace": frame.column("trace"), "step": frame.column("step")}
