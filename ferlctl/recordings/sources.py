@@ -146,7 +146,7 @@ def open_recording(path: Path, fmt: str | None = None, *, salvage: bool = False)
         storage = _rosbag2_storage(path)
         if storage[0] == "mcap":
             return _open_mcap_files(path, storage[1], salvage=salvage, fmt="ros2")
-        return _open_anyreader(path, "ros2")
+        return _open_anyreader(path, "ros2", sqlite_storage=True)
     try:
         return _open_anyreader(path, "ros1")
     except RecordingError:
@@ -181,10 +181,10 @@ def _standard_typestore() -> Typestore:
 class _AnyReaderSource(_Reader):
     """rosbags' AnyReader: ROS1 bags and sqlite3/mcap rosbag2 directories, fully indexed."""
 
-    def __init__(self, path: Path, fmt: str) -> None:
+    def __init__(self, path: Path, fmt: str, *, sqlite_storage: bool = False) -> None:
         from rosbags.highlevel import AnyReader
 
-        self.path, self.fmt = path, fmt
+        self.path, self.fmt, self.sqlite_storage = path, fmt, sqlite_storage
         self.reader = AnyReader([path], default_typestore=_standard_typestore())
         self.reader.open()  # kept open until read(): parsing a bag's index twice costs as much as reading it
 
@@ -209,7 +209,7 @@ class _AnyReaderSource(_Reader):
             name: TopicData(topics[name], typestore, np.asarray(times[name], dtype=np.int64), raws[name])
             for name in wanted
         }
-        if self.fmt == "ros2" and any(topics[t].count and not result[t].raws for t in wanted):
+        if self.sqlite_storage and any(topics[t].count and not result[t].raws for t in wanted):
             # rosbags yields nothing when QoS metadata and storage disagree: read the storage itself.
             result = _read_sqlite_storage(self.path, {t: topics[t] for t in wanted}, typestore)
         return result
@@ -224,11 +224,11 @@ def _anyreader_topics(connections: Iterable[Any], encoding: str) -> dict[str, To
     return {t: TopicInfo(t, types[t], encoding, counts[t]) for t in types}
 
 
-def _open_anyreader(path: Path, fmt: str) -> Recording:
+def _open_anyreader(path: Path, fmt: str, *, sqlite_storage: bool = False) -> Recording:
     from rosbags.highlevel import AnyReaderError
 
     try:
-        source = _AnyReaderSource(path, fmt)
+        source = _AnyReaderSource(path, fmt, sqlite_storage=sqlite_storage)
         topics = _anyreader_topics(source.reader.connections, "ros1" if fmt == "ros1" else "cdr")
     except (AnyReaderError, OSError, ValueError, struct.error) as err:
         hint = " (pass --salvage to read its intact part)" if fmt == "ros1" else ""

@@ -362,3 +362,19 @@ def test_version_and_help_are_quick_and_clean() -> None:
     helped = run_cli("ingest", "--help")
     assert helped.code == 0
     assert "--salvage" in helped.stdout
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_rosbag2_falls_back_to_the_storage_when_anyreader_yields_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, storage: str
+) -> None:
+    """rosbags yields no messages for some recordings whose QoS metadata disagrees with the storage."""
+    from rosbags.highlevel import AnyReader
+
+    session = make_session(seed=8)
+    write_rosbag2(tmp_path / "r2", session, storage=storage)
+    expected = ingest([tmp_path / "r2"], IngestOptions())
+    monkeypatch.setattr(AnyReader, "messages", lambda *_args, **_kwargs: iter(()))
+    recovered = ingest([tmp_path / "r2"], IngestOptions())
+    assert recovered.table.equals(expected.table)
+    assert [t["states"] for t in recovered.traces] == [len(t) for t in session.traces]
