@@ -13,6 +13,8 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
     from pathlib import Path
 
+    from ferlctl.features.learn import LearnOptions, StatesData
+
 console = Console(stderr=True)
 out = Console()
 
@@ -79,15 +81,11 @@ def ingest_command(
             f"{trace['trimmed_start']}+{trace['trimmed_end']}",
         )
     out.print(summary)
-    order = result.dataset["order"]
-    source = (
-        "stated by --order"
-        if opts.order
-        else "from the annotations"
-        if any(n.startswith("--order") for n in result.notes) or order != "increasing"
-        else "default"
+    dataset = result.dataset
+    out.print(
+        f"joints: {', '.join(dataset['joints'])}; order: {dataset['order']} (from {dataset['order_source']}); "
+        f"time: {opts.time}"
     )
-    out.print(f"joints: {', '.join(result.dataset['joints'])}; order: {order} ({source}); time: {opts.time}")
 
 
 def states_command(
@@ -205,7 +203,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
-def _learn_options(candidates: str, seeds: str, **options: object) -> object:
+def _learn_options(candidates: str, seeds: str, **options: object) -> LearnOptions:
     """LearnOptions from the command line's candidate list and seeds (shared by learn and select)."""
     from ferlctl.features.learn import DEFAULT_CANDIDATES, LearnOptions, parse_subspace
 
@@ -217,12 +215,12 @@ def _learn_options(candidates: str, seeds: str, **options: object) -> object:
     )
 
 
-def _learn_inputs(states: Path) -> tuple[object, dict[str, object]]:
+def _learn_inputs(states: Path) -> StatesData:
     from ferlctl.artefacts import read_table
     from ferlctl.features.learn import StatesData
 
     table, meta = read_table(states, "states", ("states",))
-    return StatesData.from_table(table, meta, str(states)), meta
+    return StatesData.from_table(table, meta, str(states))
 
 
 def learn_feature_command(
@@ -241,8 +239,6 @@ def learn_feature_command(
     from ferlctl.artefacts import atomic_directory, provenance, read_json
     from ferlctl.errors import UsageError
     from ferlctl.features.learn import (
-        LearnOptions,
-        StatesData,
         feature_json,
         learn_features,
         parse_subspace,
@@ -250,8 +246,7 @@ def learn_feature_command(
     )
     from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    data, _ = _learn_inputs(states)
-    assert isinstance(data, StatesData)
+    data = _learn_inputs(states)
     loaded = None
     if subspace_from is not None:
         if subspace != "auto":
@@ -265,7 +260,6 @@ def learn_feature_command(
     else:
         groups = None if subspace == "auto" else parse_subspace(subspace)
     opts = _learn_options(candidates, seeds, subspace=groups, **options)
-    assert isinstance(opts, LearnOptions)
     threads = set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     with progress_bar("learning") as update:
         learned = learn_features(data, opts, update)
@@ -315,18 +309,14 @@ def select_subspace_command(
     """Run the subspace-selection heuristic alone and write SUBSPACE.json."""
     from ferlctl.artefacts import provenance, write_json
     from ferlctl.features.learn import (
-        LearnOptions,
-        StatesData,
         choose_traces,
         select_subspaces,
         subspace_document,
     )
     from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    data, _ = _learn_inputs(states)
-    assert isinstance(data, StatesData)
+    data = _learn_inputs(states)
     opts = _learn_options(candidates, seeds, **options)
-    assert isinstance(opts, LearnOptions)
     set_threads(threads_for_ensemble(threads, len(opts.seeds)))
     traces = {seed: choose_traces(data, opts, seed) for seed in opts.seeds}
     with progress_bar("selecting") as update:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from ferlctl.errors import FeatureError
+from ferlctl.errors import FeatureError, UsageError
 from ferlctl.features.network import NEGATIVE_SLOPE, Architecture, forward_raw, init_member
 
 if TYPE_CHECKING:
@@ -51,10 +51,10 @@ class TrainConfig:
         for name in ("layers", "units", "epochs", "batch"):
             if getattr(self, name) < 1:
                 msg = f"--{name.replace('_', '-')} must be at least 1"
-                raise FeatureError(msg)
+                raise UsageError(msg)
         if self.lr <= 0 or self.weight_decay < 0:
             msg = "--lr must be positive and --weight-decay non-negative"
-            raise FeatureError(msg)
+            raise UsageError(msg)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,8 @@ class _Stack:
         self.v = torch.zeros_like(self.flat)
         self.params = self._views(self.flat, count)
         self.grads = self._views(self.grad, count)
+        self.avgs = self._views(self.m, count)
+        self.sqs = self._views(self.v, count)
         #: which member every element of the flat buffer belongs to (for per-member Adam steps)
         self.owner = torch.cat([torch.arange(count).repeat_interleave(r * c) for r, c in self.shapes])
 
@@ -117,8 +119,8 @@ class _MemberAdam:
             (
                 [p[e] for p in stack.params],
                 [g[e] for g in stack.grads],
-                [m[e] for m in stack._views(stack.m, count)],
-                [v[e] for v in stack._views(stack.v, count)],
+                [m[e] for m in stack.avgs],
+                [v[e] for v in stack.sqs],
             )
             for e in range(count)
         ]
@@ -127,7 +129,7 @@ class _MemberAdam:
         self.shared = torch.zeros((), dtype=torch.float32)
         self.layers = len(stack.params)
         #: whole stacked blocks, for steps in which every member moves with the same step count
-        self.blocks = (stack.params, stack.grads, stack._views(stack.m, count), stack._views(stack.v, count))
+        self.blocks = (stack.params, stack.grads, stack.avgs, stack.sqs)
 
     def step(self, active: torch.Tensor, config: TrainConfig) -> None:
         if bool(active.all()) and len(set(self.counts)) == 1:

@@ -105,7 +105,6 @@ def _check_times(times: np.ndarray, where: str, basis: str) -> None:
 
 def _segments(
     recording: Recording,
-    samples: JointSamples,
     times: np.ndarray,
     options: IngestOptions,
     annotation: str | None,
@@ -169,7 +168,7 @@ def ingest(
         elif names != [samples.names[i] for i in selected]:
             msg = f"{path}: joints {[samples.names[i] for i in selected]} differ from the first recording's {names}"
             raise RecordingError(msg)
-        segments = _segments(recording, samples, times, options, annotation, data)
+        segments = _segments(recording, times, options, annotation, data)
         notes.extend(recording.notes)
         for segment in segments:
             q = samples.positions[segment.start : segment.stop][:, selected]
@@ -214,6 +213,7 @@ def ingest(
         raise RecordingError(msg)
     if options.order is not None and stated and stated != {options.order}:
         notes.append(f"--order {options.order} overrides the annotations' {stated.pop()}")
+    order_source = "--order" if options.order else "annotations" if stated else "default"
     order = options.order or (stated.pop() if stated else "increasing")
     scene_names = list(options.scene.objects) if options.scene else []
     object_names = list(dict.fromkeys([*scene_names, *(n for t in traces for n in t["objects"])]))
@@ -223,6 +223,7 @@ def ingest(
         "schema_version": SCHEMA_VERSION,
         "kind": options.kind,
         "order": order,
+        "order_source": order_source,
         "joints": names,
         "units": "rad",
         "time_basis": options.time,

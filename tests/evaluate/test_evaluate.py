@@ -85,7 +85,8 @@ def test_simulated_teacher_writes_recordings_ingest_reads(tmp_path: Path, fmt: s
     ingested = run_cli("ingest", out, "--scene", SCENE, "-o", traces)
     assert ingested.code == 0, ingested.stderr
     meta = json.loads(pq.read_table(traces).schema.metadata[b"ferlctl.dataset"])
-    assert meta["order"] == "decreasing"  # stated by the annotations
+    assert meta["order"] == "decreasing"
+    assert meta["order_source"] == "annotations"
     assert meta["trace_count"] == 4
     states = tmp_path / "s.parquet"
     assert run_cli("states", traces, "-o", states).code == 0
