@@ -11,7 +11,7 @@ import time
 import torch
 
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.kinematics.state import RawStateBuilder
+from ferlctl.kinematics.layout import RawStateBuilder
 
 N = 1_000_000
 CHUNK = 16_384

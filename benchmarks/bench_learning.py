@@ -20,7 +20,7 @@ import torch
 from ferlctl.artefacts import read_table
 from ferlctl.evaluate.metrics import score_feature
 from ferlctl.evaluate.testset import make_testset
-from ferlctl.features.groundtruth import SUBSPACE_OF, evaluate_gt
+from ferlctl.groundtruth import SUBSPACE_OF, evaluate_gt
 from ferlctl.features.learn import (
     LearnOptions,
     StatesData,

@@ -452,9 +452,9 @@ def evaluate_command(feature_dirs: list[Path], output: Path, *, gt: str, testset
     import json
 
     from ferlctl.artefacts import atomic_directory, provenance, read_table
-    from ferlctl.evaluate.evaluate import TestSet, evaluate_features, feature_summary
+    from ferlctl.evaluate.scoring import TestSet, evaluate_features, feature_summary
     from ferlctl.evaluate.report import build_figures, render
-    from ferlctl.features.groundtruth import resolve
+    from ferlctl.groundtruth import resolve
     from ferlctl.runtime import set_threads
 
     set_threads(1)
@@ -520,7 +520,7 @@ def simulate_command(
     from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
-    from ferlctl.simulate import simulate_traces
+    from ferlctl.simulate.traces import simulate_traces
 
     set_threads(1)
     model = RobotModel.load(robot, urdf)

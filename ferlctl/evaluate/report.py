@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ferlctl.evaluate.evaluate import projection, training_traces
+from ferlctl.evaluate.scoring import projection, training_traces
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ferlctl.evaluate.evaluate import FeatureResult, TestSet
+    from ferlctl.evaluate.scoring import FeatureResult, TestSet
 
 GRID = 32
 

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.kinematics.state import RawStateBuilder, StateLayout
+from ferlctl.kinematics.layout import RawStateBuilder, StateLayout
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel

@@ -12,7 +12,7 @@ from ferlctl.errors import FeatureError, UsageError
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.trainer import MemberData, TrainConfig, TrainedMember, ferl_loss, train_ensemble
 from ferlctl.features.tuples import TraceSpec, TupleSet, build_tuples
-from ferlctl.kinematics.state import StateLayout
+from ferlctl.kinematics.layout import StateLayout
 
 if TYPE_CHECKING:
     from collections.abc import Callable

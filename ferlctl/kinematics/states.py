@@ -10,7 +10,7 @@ import pyarrow as pa
 import torch
 
 from ferlctl.errors import KinematicsError
-from ferlctl.kinematics.state import RawStateBuilder, StateLayout
+from ferlctl.kinematics.layout import RawStateBuilder, StateLayout
 
 if TYPE_CHECKING:
     from collections.abc import Callable

@@ -12,9 +12,9 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from ferlctl.features.groundtruth import BUILTIN, evaluate_gt
+from ferlctl.groundtruth import BUILTIN, evaluate_gt
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.kinematics.state import RawStateBuilder
+from ferlctl.kinematics.layout import RawStateBuilder
 from tests.conftest import assert_user_error, load_arrays, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -261,7 +261,7 @@ def test_evaluate_bad_input(table_run: tuple[Path, list[Path], Path], tmp_path: 
 
 def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from ferlctl.errors import UsageError
-    from ferlctl.features.groundtruth import resolve
+    from ferlctl.groundtruth import resolve
 
     (tmp_path / "lab_features.py").write_text(
         "def shelf(states, layout):\n    return (states[:, layout.columns.index(layout.ee_frame + '.z')] - 0.4).abs()\n"

@@ -338,7 +338,7 @@ def quality(states: Path, gt: str, subspace: str | None, seeds: tuple[int, ...])
     """Mean MSE_norm (unclipped, like the authors' evaluation) on 10,000 uniform test states."""
     from ferlctl.evaluate.metrics import score_feature
     from ferlctl.evaluate.testset import make_testset
-    from ferlctl.features.groundtruth import evaluate_gt
+    from ferlctl.groundtruth import evaluate_gt
     from ferlctl.kinematics.model import RobotModel
 
     table, meta = read_table(states, "states", ("states",))

@@ -13,7 +13,7 @@ import torch
 
 from ferlctl.errors import KinematicsError
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.kinematics.state import RawStateBuilder
+from ferlctl.kinematics.layout import RawStateBuilder
 from tests.conftest import assert_user_error, load_arrays, run_cli, validate_artefact
 
 FEATURES = ["betweenobjects", "coffee", "laptop", "proxemics"]

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.features.groundtruth import resolve
-from ferlctl.kinematics.state import RawStateBuilder
+from ferlctl.groundtruth import resolve
+from ferlctl.kinematics.layout import RawStateBuilder
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel

@@ -20,7 +20,7 @@ from ferlctl.errors import UsageError
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from ferlctl.kinematics.state import StateLayout
+    from ferlctl.kinematics.layout import StateLayout
 
 
 def _column(states: torch.Tensor, layout: StateLayout, name: str) -> torch.Tensor:

@@ -11,9 +11,9 @@ import torch
 
 from ferlctl.errors import EvaluationError
 from ferlctl.evaluate.metrics import aggregate, score_feature
-from ferlctl.features.groundtruth import evaluate_gt
+from ferlctl.groundtruth import evaluate_gt
 from ferlctl.features.learn import LoadedFeature, load_feature
-from ferlctl.kinematics.state import StateLayout
+from ferlctl.kinematics.layout import StateLayout
 
 if TYPE_CHECKING:
     import pyarrow as pa
