@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ferlctl.recordings.ingest import IngestOptions, ingest
+from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
 
 MESSAGES = 360_000

@@ -10,8 +10,8 @@ import time
 
 import torch
 
-from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.kinematics.model import RobotModel
 
 N = 1_000_000
 CHUNK = 16_384

@@ -17,21 +17,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ferlctl.artefacts import read_table
 from ferlctl.evaluate.metrics import score_feature
 from ferlctl.evaluate.testset import make_testset
+from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, select_subspaces, write_features
+from ferlctl.features.learn import choose_traces
 from ferlctl.groundtruth import SUBSPACE_OF, evaluate_gt
-from ferlctl.features.learn import (
-    LearnOptions,
-    StatesData,
-    choose_traces,
-    feature_json,
-    learn_features,
-    load_feature,
-    select_subspaces,
-    write_feature,
-)
 from ferlctl.kinematics.model import RobotModel
+from ferlctl.kinematics.states import read_states
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "ferl"
@@ -61,8 +53,7 @@ def _states(tmp: Path, feature: str, scene: str) -> StatesData:
         capture_output=True,
     )
     subprocess.run([*cli, "states", str(traces), "-o", str(states)], check=True, capture_output=True)
-    table, meta = read_table(states, "states", ("states",))
-    return StatesData.from_table(table, meta, str(states))
+    return StatesData.from_states(read_states(states))
 
 
 def _mse_norm(data: StatesData, options: LearnOptions, gt: str, tmp: Path, *, clip: bool) -> tuple[float, float]:
@@ -73,7 +64,7 @@ def _mse_norm(data: StatesData, options: LearnOptions, gt: str, tmp: Path, *, cl
     values = []
     for feature in learn_features(data, options):
         path = tmp / f"{gt}-{feature.member.seed}-{feature.groups[0]}"
-        write_feature(path, feature, feature_json(feature, data, options, 1, {"ferlctl_version": "bench"}))
+        write_features(path, [feature], data, options, 1, {"ferlctl_version": "bench"})
         loaded = load_feature(path)
         idx = [layout.columns.index(c) for c in loaded.columns]
         values.append(

@@ -18,8 +18,6 @@ import pyarrow.parquet as pq
 from ferlctl import __version__
 from ferlctl.errors import ArtefactError
 
-PROVENANCE_KEY = b"ferlctl.provenance"
-
 
 def sha256_path(path: Path) -> str:
     """SHA-256 of a file, or of every file below a directory (sorted relative names and contents)."""
@@ -73,6 +71,25 @@ def atomic_directory(target: Path) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
+
+
+@contextlib.contextmanager
+def staged_path(target: Path) -> Iterator[Path]:
+    """Yield a not-yet-existing path in a hidden sibling folder (for writers that create their own file or
+    folder); it replaces ``target`` only if the block succeeds."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        staged = staging / target.name
+        yield staged
+        if target.is_dir():
+            shutil.rmtree(target)
+        elif target.exists():
+            target.unlink()
+        os.replace(staged, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def write_json(path: Path, payload: Mapping[str, Any]) -> None:

@@ -1,4 +1,9 @@
-"""One error family for every stage: the CLI turns these into one-line messages and exit codes."""
+"""One error family for every stage, in the library's own terms: the CLI renders flag spellings.
+
+A message may name a parameter in backticks (`salvage`); an error about one parameter's value
+carries ``parameter`` and ``value``, so the CLI can say ``--trace-ids 0,0: ...`` while a library
+user reads ``trace_ids=[0, 0]: ...``.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,17 @@ class FerlError(Exception):
     """A user-facing failure: bad input data (exit 1) unless a subclass says otherwise."""
 
     exit_code = 1
+
+    def __init__(self, message: str, *, parameter: str | None = None, value: object = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.parameter = parameter
+        self.value = value
+
+    def __str__(self) -> str:
+        if self.parameter is None:
+            return self.message
+        return f"{self.parameter}={self.value!r}: {self.message}"
 
 
 class UsageError(FerlError):

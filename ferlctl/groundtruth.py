@@ -38,7 +38,7 @@ def _ee_xy(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
 
 def _object_xy(states: torch.Tensor, layout: StateLayout, name: str) -> torch.Tensor:
     if name not in layout.objects:
-        msg = f"the scene has no object {name!r} (objects: {', '.join(layout.objects) or 'none'}); give --scene"
+        msg = f"the scene has no object {name!r} (objects: {', '.join(layout.objects) or 'none'}); give a `scene`"
         raise UsageError(msg)
     return torch.stack([_column(states, layout, f"{name}.x"), _column(states, layout, f"{name}.y")], 1)
 
@@ -126,11 +126,10 @@ def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
         try:
             function = getattr(importlib.import_module(module_name), attribute)
         except (ImportError, AttributeError) as err:
-            msg = f"--gt {name}: cannot import it ({err})"
-            raise UsageError(msg) from None
+            msg = f"cannot import it ({err})"
+            raise UsageError(msg, parameter="gt", value=name) from None
         if not callable(function):
-            msg = f"--gt {name}: not a function"
-            raise UsageError(msg)
+            raise UsageError("not a function", parameter="gt", value=name)
         return function  # type: ignore[no-any-return]
     msg = f"unknown ground truth {name!r}; built in: {', '.join(BUILTIN)}, or module.path:function"
     raise UsageError(msg)

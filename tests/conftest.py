@@ -12,6 +12,11 @@ import jsonschema
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+import torch
+
+# One torch thread in-process, as the CLI chooses for single networks: with two, batched kernels of
+# different ensemble sizes round differently on some CPUs, and tiny ops run slower.
+torch.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "ferl"

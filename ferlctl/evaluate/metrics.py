@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from ferlctl.features.network import Architecture, forward_raw, init_member
+from ferlctl.features.network import forward_raw, init_member
 
 if TYPE_CHECKING:
-    from ferlctl.features.learn import LoadedFeature
+    from ferlctl.features.store import LoadedFeature
 
 
 def _mse(prediction: torch.Tensor, truth: torch.Tensor) -> float:
@@ -34,16 +34,11 @@ def score_feature(
     feature: LoadedFeature, test_x: torch.Tensor, truth: torch.Tensor, above: torch.Tensor, *, clip: bool
 ) -> dict[str, Any]:
     """All metrics of one feature; ``test_x`` holds the feature's input columns, ``truth`` GT in [0, 1]."""
-    doc = feature.document
-    arch = Architecture(
-        int(doc["architecture"]["inputs"]), int(doc["architecture"]["layers"]), int(doc["architecture"]["units"])
-    )
+    arch = feature.architecture
     x = test_x.to(torch.float32)
     with torch.no_grad():
-        learned = _normalised(
-            feature.module.raw(x), float(doc["normaliser"]["min"]), float(doc["normaliser"]["max"]), clip
-        )
-        baseline = doc["baseline"]
+        learned = _normalised(feature.module.raw(x), *feature.normaliser, clip)
+        baseline = feature.document["baseline"]
         randoms = [
             _normalised(forward_raw(init_member(arch, int(seed)), x), lo, hi, clip)
             for seed, lo, hi in zip(baseline["seeds"], baseline["min"], baseline["max"], strict=True)

@@ -15,7 +15,8 @@ from ferlctl.evaluate.scoring import projection, training_traces
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ferlctl.evaluate.scoring import FeatureResult, TestSet
+    from ferlctl.evaluate.scoring import FeatureResult
+    from ferlctl.kinematics.states import States
 
 GRID = 32
 
@@ -42,7 +43,7 @@ def _grid_mean(points: np.ndarray, values: np.ndarray, extent: tuple[float, floa
         return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
 
 
-def projection_figure(result: FeatureResult, truth: np.ndarray, testset: TestSet, gt: str) -> str:
+def projection_figure(result: FeatureResult, truth: np.ndarray, testset: States, gt: str) -> str:
     """Learned feature vs ground truth, averaged on the 2-D projection of the paper's figures."""
     import matplotlib.pyplot as plt
 
@@ -68,7 +69,7 @@ def projection_figure(result: FeatureResult, truth: np.ndarray, testset: TestSet
     return _png(figure)
 
 
-def scatter_figure(result: FeatureResult, testset: TestSet) -> str:
+def scatter_figure(result: FeatureResult, testset: States) -> str:
     """3-D scatter of test states' EE positions coloured by the learned value, training traces drawn in."""
     import matplotlib.pyplot as plt
 
@@ -200,7 +201,7 @@ window.addEventListener("load", function () {{
 
 
 def build_figures(
-    results: list[FeatureResult], truth: np.ndarray, testset: TestSet, gt: str, summary: dict[str, Any]
+    results: list[FeatureResult], truth: np.ndarray, testset: States, gt: str, summary: dict[str, Any]
 ) -> list[tuple[str, str]]:
     """The report's figures: projections and 3-D view of the best feature, the curve, the losses."""
     import matplotlib

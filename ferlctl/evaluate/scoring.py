@@ -1,4 +1,8 @@
-"""The evaluate stage: learned features x ground truth x test set -> every number, grouped by trace count."""
+"""The evaluate stage: learned features x ground truth x test set -> every number, grouped by trace count.
+
+:func:`evaluate` makes the whole report (report.json's document and the HTML page); :func:`write_report`
+puts it in a REPORT_DIR atomically.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +13,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from ferlctl.artefacts import atomic_directory, provenance
 from ferlctl.errors import EvaluationError
 from ferlctl.evaluate.metrics import aggregate, score_feature
-from ferlctl.groundtruth import evaluate_gt
-from ferlctl.features.learn import LoadedFeature, load_feature
-from ferlctl.kinematics.layout import StateLayout
+from ferlctl.features.store import LoadedFeature, load_features
+from ferlctl.groundtruth import evaluate_gt, resolve
+from ferlctl.kinematics.states import States, read_states
+from ferlctl.progress import SILENT
 
 if TYPE_CHECKING:
-    import pyarrow as pa
+    from ferlctl.kinematics.layout import StateLayout
+    from ferlctl.progress import Progress
+
+REPORT_SCHEMA = "ferlctl.report"
 
 #: 2-D projection of the paper's figures per ground truth: (label x, label y, column x, column y)
 PROJECTIONS = {
@@ -24,26 +33,6 @@ PROJECTIONS = {
     "coffee": ("EE x-axis, x component", "EE x-axis, z component", "{ee}.r00", "{ee}.r20"),
 }
 DEFAULT_PROJECTION = ("EE x (m)", "EE y (m)", "{ee}.x", "{ee}.y")
-
-
-@dataclass
-class TestSet:
-    """Raw test states with their layout."""
-
-    x: np.ndarray
-    layout: StateLayout
-    meta: dict[str, Any]
-
-    @classmethod
-    def from_table(cls, table: pa.Table, meta: dict[str, Any]) -> TestSet:
-        """Read a test set (or any states artefact)."""
-        layout = StateLayout.from_json(meta["states"]["layout"])
-        x = np.column_stack([table.column(c).to_numpy() for c in layout.columns]).astype(np.float64)
-        return cls(x, layout, meta)
-
-    def column(self, name: str) -> np.ndarray:
-        """One column by name."""
-        return self.x[:, self.layout.columns.index(name)]
 
 
 @dataclass
@@ -64,18 +53,17 @@ def projection(gt: str, layout: StateLayout) -> tuple[str, str, np.ndarray]:
 
 
 def evaluate_features(
-    feature_dirs: list[Path], gt: str, testset: TestSet, *, clip: bool
+    features: list[LoadedFeature], gt: str, testset: States, *, clip: bool
 ) -> tuple[list[FeatureResult], np.ndarray, dict[str, Any]]:
     """Score every feature against the normalised ground truth; group by number of training traces."""
     states = torch.as_tensor(testset.x)
     truth = evaluate_gt(gt, states, testset.layout)
     above = states[:, testset.layout.columns.index(f"{testset.layout.ee_frame}.z")] > 0
     results = []
-    for directory in feature_dirs:
-        feature = load_feature(directory, clip=clip)
+    for feature in features:
         missing = [c for c in feature.columns if c not in testset.layout.columns]
         if missing:
-            msg = f"{directory}: the test set lacks the feature's column(s) {', '.join(missing[:4])}"
+            msg = f"{feature.path}: the test set lacks the feature's column(s) {', '.join(missing[:4])}"
             raise EvaluationError(msg)
         idx = [testset.layout.columns.index(c) for c in feature.columns]
         x = states[:, idx]
@@ -114,7 +102,7 @@ def feature_summary(result: FeatureResult) -> dict[str, Any]:
 
 def training_traces(feature: LoadedFeature) -> list[np.ndarray] | None:
     """EE positions of the feature's training traces, from the states file it was trained on (if still there)."""
-    from ferlctl.artefacts import read_table, sha256_path
+    from ferlctl.artefacts import sha256_path
     from ferlctl.errors import FerlError
 
     inputs = feature.document.get("provenance", {}).get("inputs", [])
@@ -124,16 +112,63 @@ def training_traces(feature: LoadedFeature) -> list[np.ndarray] | None:
     if not source.is_file() or sha256_path(source) != inputs[0]["sha256"]:
         return None
     try:
-        table, meta = read_table(source, "states", ("states",))
+        states = read_states(source)
     except FerlError:
         return None
-    layout = StateLayout.from_json(meta["states"]["layout"])
-    ee = layout.ee_frame
-    trace = table.column("trace").to_numpy()
-    step = table.column("step").to_numpy()
-    xyz = np.column_stack([table.column(f"{ee}.{a}").to_numpy() for a in "xyz"])
+    ee = states.layout.ee_frame
+    xyz = states.select([f"{ee}.{a}" for a in "xyz"])
     lines = []
     for t in feature.document["traces"]["ids"]:
-        rows = np.flatnonzero(trace == t)
-        lines.append(xyz[rows[np.argsort(step[rows])]])
+        rows = np.flatnonzero(states.trace == t)
+        lines.append(xyz[rows[np.argsort(states.step[rows])]])
     return lines
+
+
+@dataclass
+class Report:
+    """An evaluation: report.json's document and the HTML page."""
+
+    document: dict[str, Any]
+    html: str
+
+
+def evaluate(
+    feature_paths: list[Path],
+    gt: str,
+    testset_path: Path,
+    *,
+    clip: bool,
+    parameters: dict[str, Any],
+    progress: Progress = SILENT,
+) -> Report:
+    """Score FEATURE_DIRs and ensembles against a ground truth on a test set, with the paper's figures."""
+    from ferlctl.evaluate.report import build_figures, render
+
+    resolve(gt)
+    tests = read_states(testset_path, "test set")
+    features = load_features(feature_paths, clip=clip)
+    progress.start("evaluating", 1)
+    results, truth, groups = evaluate_features(features, gt, tests, clip=clip)
+    figures = build_figures(results, truth, tests, gt, groups)
+    progress.advance(1)
+    z = tests.column(f"{tests.layout.ee_frame}.z")
+    document = {
+        "schema": REPORT_SCHEMA,
+        "schema_version": 1,
+        "ground_truth": gt,
+        "clip": clip,
+        "testset": {"path": str(testset_path), "states": len(tests.x), "above_table": int((z > 0).sum())},
+        "features": [feature_summary(r) for r in results],
+        "groups": groups,
+        "provenance": provenance("evaluate", [testset_path, *feature_paths], parameters),
+    }
+    return Report(document, render(document, figures))
+
+
+def write_report(output: Path, report: Report) -> None:
+    """REPORT_DIR/{report.json, report.html}, atomically."""
+    import json
+
+    with atomic_directory(output) as tmp:
+        (tmp / "report.json").write_text(json.dumps(report.document, indent=2, sort_keys=True) + "\n")
+        (tmp / "report.html").write_text(report.html)

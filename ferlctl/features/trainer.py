@@ -21,40 +21,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from ferlctl.errors import FeatureError, UsageError
+from ferlctl.errors import FeatureError
 from ferlctl.features.network import NEGATIVE_SLOPE, Architecture, forward_raw, init_member
+from ferlctl.features.options import TrainConfig
+from ferlctl.progress import SILENT
+from ferlctl.seeding import rng
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
     from ferlctl.features.tuples import TupleSet
+    from ferlctl.progress import Progress
 
 _aten = torch.ops.aten
 _F = torch.nn.functional
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Hyper-parameters; defaults are the paper's appendix "FERL Training Details"."""
-
-    layers: int = 2
-    units: int = 64
-    epochs: int = 100
-    batch: int = 32
-    lr: float = 1e-3
-    weight_decay: float = 1e-3
-    beta1: float = 0.9
-    beta2: float = 0.999
-    eps: float = 1e-8
-
-    def __post_init__(self) -> None:
-        for name in ("layers", "units", "epochs", "batch"):
-            if getattr(self, name) < 1:
-                msg = f"--{name.replace('_', '-')} must be at least 1"
-                raise UsageError(msg)
-        if self.lr <= 0 or self.weight_decay < 0:
-            msg = "--lr must be positive and --weight-decay non-negative"
-            raise UsageError(msg)
 
 
 @dataclass(frozen=True)
@@ -180,7 +158,7 @@ def _ranges(stack: _Stack, states: torch.Tensor, members: list[MemberData]) -> t
     return torch.tensor(spans).unsqueeze(1)
 
 
-def _epoch_batches(members: list[MemberData], rngs: list[np.random.Generator], batch: int) -> dict[str, torch.Tensor]:
+def epoch_batches(members: list[MemberData], rngs: list[np.random.Generator], batch: int) -> dict[str, torch.Tensor]:
     """Shuffled batches of every member, padded to a common (E, S, B) grid; padding has weight 0."""
     counts = [len(m.tuples) for m in members]
     steps = max(math.ceil(c / batch) for c in counts)
@@ -189,9 +167,9 @@ def _epoch_batches(members: list[MemberData], rngs: list[np.random.Generator], b
     b = np.zeros(shape, np.int64)
     y, w, ba, bb = (np.zeros(shape) for _ in range(4))
     active = np.zeros((len(members), steps), bool)
-    for e, (member, rng) in enumerate(zip(members, rngs, strict=True)):
+    for e, (member, member_rng) in enumerate(zip(members, rngs, strict=True)):
         t, n = member.tuples, counts[e]
-        order = rng.permutation(n)
+        order = member_rng.permutation(n)
         a[e, :n], b[e, :n], y[e, :n], ba[e, :n], bb[e, :n] = (
             t.a[order],
             t.b[order],
@@ -261,7 +239,7 @@ def train_ensemble(
     x: np.ndarray,
     members: list[MemberData],
     config: TrainConfig,
-    progress: Callable[[int], None] | None = None,
+    progress: Progress = SILENT,
 ) -> list[TrainedMember]:
     """Train one network per member on the raw states ``x`` (N, d) (float32); deterministic per seed.
 
@@ -279,17 +257,17 @@ def train_ensemble(
 
 
 def _train(
-    x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Callable[[int], None] | None
+    x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Progress
 ) -> list[TrainedMember]:
     states = torch.as_tensor(x, dtype=torch.float32)
     arch = Architecture(states.shape[1], config.layers, config.units)
     stack = _Stack(arch, [m.seed for m in members])
-    rngs = [np.random.default_rng(m.seed) for m in members]
+    rngs = [rng(m.seed) for m in members]
     labelled = any(m.tuples.labelled for m in members)
     adam = _MemberAdam(stack, len(members))
     curves: list[list[float]] = [[] for _ in members]
     for _epoch in range(config.epochs):
-        batches = _epoch_batches(members, rngs, config.batch)
+        batches = epoch_batches(members, rngs, config.batch)
         scale = _ranges(stack, states, members) if labelled else None
         if scale is not None:
             bonus_a = (batches["ba"] * scale.unsqueeze(2)).unbind(1)
@@ -315,8 +293,7 @@ def _train(
         for e, member in enumerate(members):
             params = [p[e] for p in stack.params]
             curves[e].append(ferl_loss(states, params, member.tuples, member.rows))
-        if progress is not None:
-            progress(1)
+        progress.advance(1)
     trained = []
     for e, member in enumerate(members):
         params = stack.member(e)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ferlctl.errors import FeatureError
+from ferlctl.vocabulary import Order
 
 
 @dataclass(frozen=True)
@@ -42,21 +43,13 @@ class TupleSet:
         return len(self.a)
 
 
-def default_labels(order: str) -> tuple[float, float]:
-    """Feature value at the start and end of a trace when the teacher gave no label."""
-    return (0.0, 1.0) if order == "increasing" else (1.0, 0.0)
-
-
-def build_tuples(traces: list[TraceSpec], order: str, *, repeat: int = 5, weight: float = 10.0) -> TupleSet:
+def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weight: float = 10.0) -> TupleSet:
     """All tuples of a trace set; ``repeat``/``weight`` apply to the indistinguishability tuples."""
-    if order not in {"increasing", "decreasing"}:
-        msg = f"unknown trace order {order!r}"
-        raise FeatureError(msg)
     if not traces:
         msg = "no traces to learn from"
         raise FeatureError(msg)
-    starts_default, ends_default = default_labels(order)
-    y_mono = 0.0 if order == "increasing" else 1.0  # pair (s_i, s_j), i < j: is s_i higher?
+    starts_default, ends_default = Order(order).labels  # when the teacher gave no label
+    y_mono = starts_default  # pair (s_i, s_j), i < j: is s_i the higher one?
     firsts, seconds = [], []
     for k, trace in enumerate(traces):
         if len(trace.rows) < 2:
@@ -74,11 +67,11 @@ def build_tuples(traces: list[TraceSpec], order: str, *, repeat: int = 5, weight
     end_rows = np.array([t.rows[-1] for t in traces])
     start_labels = np.array([starts_default if t.start_label is None else t.start_label for t in traces])
     end_labels = np.array([ends_default if t.end_label is None else t.end_label for t in traces])
-    hi, lo = np.triu_indices(len(traces), 1)  # pairs of traces i != j, once each
-    eq_a = np.tile(np.concatenate([start_rows[lo], end_rows[lo]]), repeat)
-    eq_b = np.tile(np.concatenate([start_rows[hi], end_rows[hi]]), repeat)
-    eq_bonus_a = np.tile(np.concatenate([start_labels[lo], end_labels[lo]]), repeat)
-    eq_bonus_b = np.tile(np.concatenate([start_labels[hi], end_labels[hi]]), repeat)
+    first, second = np.triu_indices(len(traces), 1)  # pairs of traces first < second, once each
+    eq_a = np.tile(np.concatenate([start_rows[second], end_rows[second]]), repeat)
+    eq_b = np.tile(np.concatenate([start_rows[first], end_rows[first]]), repeat)
+    eq_bonus_a = np.tile(np.concatenate([start_labels[second], end_labels[second]]), repeat)
+    eq_bonus_b = np.tile(np.concatenate([start_labels[first], end_labels[first]]), repeat)
     n_mono, n_eq = len(mono_a), len(eq_a)
     labelled = bool(np.any(start_labels != starts_default) or np.any(end_labels != ends_default))
     return TupleSet(

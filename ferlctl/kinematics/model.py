@@ -86,15 +86,15 @@ class RobotModel:
             msg = f"{source}: malformed URDF ({str(err).splitlines()[0] if str(err) else type(err).__name__})"
             raise KinematicsError(msg) from None
         links = {link.name for link in urdf.links}
-        for name, role in ((base, "--base"), (ee, "--ee")):
+        for name, role in ((base, "base"), (ee, "end-effector")):
             if name is not None and name not in links:
                 msg = f"{source}: {role} link {name!r} is not in the URDF (links: {', '.join(sorted(links))})"
                 raise KinematicsError(msg)
         if ee is not None:
             chain = pk.SerialChain(chain, ee, base or "")
         elif base is not None:
-            msg = "--base needs --ee: a sub-chain is named by both ends"
-            raise UsageError(msg)
+            msg = "a sub-chain is named by both ends: give the `ee` link too"
+            raise UsageError(msg, parameter="base", value=base)
         self.chain: Any = chain
         self.name = urdf.name
         self.joint_names: list[str] = list(chain.get_joint_parameter_names())
@@ -131,7 +131,7 @@ class RobotModel:
     ) -> RobotModel:
         """An embedded robot by name (default JACO2 j2s7s300) or a URDF file."""
         if robot is not None and urdf is not None:
-            msg = "give either --robot or --urdf, not both"
+            msg = "give either `robot` or `urdf`, not both"
             raise UsageError(msg)
         if urdf is not None:
             try:
@@ -145,8 +145,8 @@ class RobotModel:
             return cls(text, str(urdf), base=base, ee=ee)
         name = robot or DEFAULT_ROBOT
         if name not in EMBEDDED_ROBOTS:
-            msg = f"unknown robot {name!r}; embedded robots: {', '.join(EMBEDDED_ROBOTS)} (or pass --urdf)"
-            raise UsageError(msg)
+            msg = f"unknown robot; embedded robots: {', '.join(EMBEDDED_ROBOTS)} (or give a `urdf`)"
+            raise UsageError(msg, parameter="robot", value=name)
         text = resources.files("ferlctl.kinematics").joinpath("robots", EMBEDDED_ROBOTS[name]).read_text()
         return cls(text, f"embedded:{name}", base=base, ee=ee)
 

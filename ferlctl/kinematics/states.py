@@ -1,4 +1,8 @@
-"""The states stage (traces -> raw states) and the URDF check against recorded frames."""
+"""The states artefact: building it from traces (the states stage), writing it, and reading it back.
+
+Every later stage reads raw states through :func:`read_states` (learning, test sets, apply,
+evaluation, the URDF check), so the matrix, its layout and its trace keys are decoded in one place.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +13,17 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from ferlctl.errors import KinematicsError
+from ferlctl.errors import ArtefactError, KinematicsError
 from ferlctl.kinematics.layout import RawStateBuilder, StateLayout
+from ferlctl.progress import SILENT
+from ferlctl.vocabulary import Precision
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
     from pathlib import Path
 
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.scene import Scene
+    from ferlctl.progress import Progress
+    from ferlctl.scene import Objects, Scene
 
 STATES_SCHEMA = "ferlctl.states"
 
@@ -28,6 +34,72 @@ class StatesResult:
 
     table: pa.Table
     metadata: dict[str, Any]
+
+
+@dataclass
+class States:
+    """A states artefact read back: the (N, D) float64 matrix in layout order, its trace keys and metadata."""
+
+    x: np.ndarray
+    layout: StateLayout
+    trace: np.ndarray
+    step: np.ndarray
+    meta: dict[str, Any]
+    where: str
+
+    def column(self, name: str) -> np.ndarray:
+        """One column by name."""
+        return self.x[:, self.layout.columns.index(name)]
+
+    def select(self, columns: list[str]) -> np.ndarray:
+        """The named columns (N, len(columns)), with a one-line error when one is missing."""
+        missing = [c for c in columns if c not in self.layout.columns]
+        if missing:
+            msg = f"{self.where}: lacks column(s) {', '.join(missing[:5])}"
+            raise ArtefactError(msg)
+        index = [self.layout.columns.index(c) for c in columns]
+        return self.x[:, index]
+
+
+def states_document(layout: StateLayout, model: RobotModel, dtype: Precision, objects: Objects) -> dict[str, Any]:
+    """The ``states`` metadata entry: schema, layout, robot, precision and scene."""
+    return {
+        "schema": STATES_SCHEMA,
+        "schema_version": 1,
+        "layout": layout.to_json(),
+        "robot": robot_json(model),
+        "dtype": str(dtype),
+        "scene": {n: list(p) for n, p in objects.items()},
+    }
+
+
+def states_table(
+    layout: StateLayout, x: np.ndarray, trace: pa.Array | np.ndarray, step: pa.Array | np.ndarray
+) -> pa.Table:
+    """Rows of raw states keyed by trace and step, one column per layout column."""
+    columns = {"trace": trace, "step": step}
+    columns |= {name: pa.array(x[:, i]) for i, name in enumerate(layout.columns)}
+    return pa.table(columns)
+
+
+def read_states(path: Path, kind: str = "states") -> States:
+    """Read a states artefact (or a test set), validated: every layout column present and finite."""
+    from ferlctl.artefacts import read_table
+
+    table, meta = read_table(path, kind, ("states",))
+    layout = StateLayout.from_json(meta["states"]["layout"])
+    missing = [c for c in [*layout.columns, "trace", "step"] if c not in table.column_names]
+    if missing:
+        msg = f"{path}: {kind} lack column(s) {', '.join(missing[:5])}"
+        raise ArtefactError(msg)
+    x = np.column_stack([table.column(c).to_numpy() for c in layout.columns]).astype(np.float64)
+    if not np.isfinite(x).all():
+        row = int(np.argwhere(~np.isfinite(x))[0][0])
+        msg = f"{path}: row {row} holds a non-finite state value"
+        raise ArtefactError(msg)
+    trace = table.column("trace").to_numpy()
+    step = table.column("step").to_numpy()
+    return States(x, layout, trace, step, meta, str(path))
 
 
 def check_joints(model: RobotModel, joints: list[str], where: str) -> None:
@@ -54,7 +126,7 @@ def object_positions(
         merged = {**(scene.objects if scene else {}), **{n: tuple(v) for n, v in trace.get("objects", {}).items()}}
         lacking = [n for n in names if n not in merged]
         if lacking:
-            msg = f"{where}: trace {trace['trace']} has no position for {', '.join(lacking)}; give --scene"
+            msg = f"{where}: trace {trace['trace']} has no position for {', '.join(lacking)}; give a `scene`"
             raise KinematicsError(msg)
         positions[k] = [merged[n] for n in names]
     return names, positions
@@ -67,8 +139,8 @@ def build_states(
     scene: Scene | None,
     *,
     where: str,
-    dtype: torch.dtype = torch.float64,
-    progress: Callable[[int], None] | None = None,
+    dtype: Precision = Precision.float64,
+    progress: Progress = SILENT,
 ) -> StatesResult:
     """Raw states of every row of a traces table, keyed by its trace/step columns."""
     dataset, traces = meta["dataset"], meta["traces"]
@@ -90,79 +162,16 @@ def build_states(
     entry = order[np.searchsorted(known, trace_ids, sorter=order)]  # metadata entry of every row
     objects = per_trace[entry] if len(trace_ids) else None
     builder = RawStateBuilder(model, names)
-    states = builder.build(q, objects, dtype=dtype, progress=progress)
-    columns = {"trace": frame.column("trace"), "step": frame.column("step")}
-    columns |= {name: pa.array(states[:, i]) for i, name in enumerate(builder.layout.columns)}
+    progress.start("kinematics", len(q))
+    states = builder.build(q, objects, dtype=getattr(torch, dtype), progress=progress.advance)
     metadata = {
-        "states": {
-            "schema": STATES_SCHEMA,
-            "schema_version": 1,
-            "layout": builder.layout.to_json(),
-            "robot": robot_json(model),
-            "dtype": str(dtype).removeprefix("torch."),
-            "scene": {n: list(p) for n, p in (scene.objects.items() if scene else [])},
-        },
+        "states": states_document(builder.layout, model, dtype, scene.objects if scene else {}),
         "dataset": dataset,
         "traces": traces,
     }
-    return StatesResult(pa.table(columns), metadata)
+    return StatesResult(states_table(builder.layout, states, frame.column("trace"), frame.column("step")), metadata)
 
 
 def robot_json(model: RobotModel) -> dict[str, Any]:
     """How a robot model is recorded in artefacts."""
     return {"name": model.name, "source": model.source, "urdf_sha256": model.urdf_sha256, "ee_frame": model.ee_frame}
-
-
-@dataclass
-class FrameError:
-    """Largest error of one frame against recorded frames."""
-
-    frame: str
-    rotation: float
-    position: float
-
-
-def check_against(model: RobotModel, recorded: np.ndarray, dtype: torch.dtype) -> list[FrameError]:
-    """Per-frame max abs error of the model against rows laid out as angles, rotations, positions."""
-    joints, frames = len(model.joint_names), len(model.frame_names)
-    needed = joints + 12 * frames
-    if recorded.ndim != 2 or recorded.shape[1] < needed:
-        msg = f"recorded rows need {needed} columns (angles, 9 rotation and 3 position entries per frame)"
-        raise KinematicsError(msg)
-    with torch.no_grad():
-        rotations, positions = model.frames(torch.as_tensor(recorded[:, :joints], dtype=dtype))
-    rot_err = np.abs(
-        rotations.double().numpy().reshape(len(recorded), frames, 9)
-        - recorded[:, joints : joints + 9 * frames].reshape(-1, frames, 9)
-    ).max(axis=(0, 2))
-    pos_err = np.abs(positions.double().numpy() - recorded[:, joints + 9 * frames : needed].reshape(-1, frames, 3))
-    return [
-        FrameError(f, float(r), float(p))
-        for f, r, p in zip(model.frame_names, rot_err, pos_err.max(axis=(0, 2)), strict=True)
-    ]
-
-
-def load_recorded_frames(path: Path, model: RobotModel) -> np.ndarray:
-    """Recorded frames from a FERL ``.npz`` (rows: angles, rotations, positions[, objects]) or a states Parquet."""
-    from ferlctl.artefacts import read_table
-
-    needed = len(model.joint_names) + 12 * len(model.frame_names)
-    if path.suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as archive:
-                rows = np.concatenate([np.atleast_2d(archive[k]) for k in sorted(archive.files)])
-        except (OSError, ValueError) as err:
-            msg = f"{path}: not a readable .npz of recorded frames ({err})"
-            raise KinematicsError(msg) from None
-        if rows.shape[1] < needed:
-            need = f"{model.source} needs {needed} (angles, rotations, positions)"
-            msg = f"{path}: rows have {rows.shape[1]} columns; {need}"
-            raise KinematicsError(msg)
-        return rows[:, :needed]
-    table, meta = read_table(path, "states", ("states",))
-    layout = StateLayout.from_json(meta["states"]["layout"])
-    if list(layout.joints) != model.joint_names or list(layout.frames) != model.frame_names:
-        msg = f"{path}: its joints/frames differ from {model.source}"
-        raise KinematicsError(msg)
-    columns = layout.columns[: len(layout.joints) + 12 * len(layout.frames)]
-    return np.column_stack([table.column(c).to_numpy() for c in columns])

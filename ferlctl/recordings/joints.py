@@ -10,11 +10,13 @@ import numpy as np
 
 from ferlctl.errors import RecordingError, UsageError
 from ferlctl.recordings.decode import LayoutError, decode_bulk
+from ferlctl.recordings.options import FieldSpec
+from ferlctl.vocabulary import Units
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from ferlctl.recordings.sources import TopicData, TopicInfo
+    from ferlctl.recordings.base import TopicData, TopicInfo
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 #: Driver message types known to carry joint angles in degrees, with their default fields.
@@ -22,26 +24,6 @@ DEGREE_TYPES: dict[str, tuple[str, ...]] = {
     "kinova_msgs/msg/JointAngles": tuple(f"joint{i}" for i in range(1, 8)),
 }
 _DRIVER_NAMESPACE = re.compile(r"^/(?P<robot>[A-Za-z0-9]+)_driver/")
-
-
-@dataclass(frozen=True)
-class FieldSpec:
-    """A numeric message field read as one joint: ``source`` path in the message, joint ``name``."""
-
-    source: str
-    name: str
-
-    @classmethod
-    def parse(cls, text: str) -> list[FieldSpec]:
-        """Parse ``joint1=j2s7s300_joint_1,joint2,...`` (a bare field keeps its own name)."""
-        specs = []
-        for item in filter(None, (part.strip() for part in text.split(","))):
-            source, _, name = item.partition("=")
-            specs.append(cls(source.strip(), (name or source).strip()))
-        if not specs:
-            msg = "--fields: no field names given"
-            raise UsageError(msg)
-        return specs
 
 
 @dataclass
@@ -52,7 +34,6 @@ class JointSamples:
     positions: np.ndarray
     log_times: np.ndarray
     header_times: np.ndarray | None
-    units_from: str
 
 
 def is_joint_topic(info: TopicInfo) -> bool:
@@ -70,32 +51,32 @@ def default_fields(info: TopicInfo) -> list[FieldSpec]:
     return [FieldSpec(f, f) for f in fields]
 
 
-def resolve_units(info: TopicInfo, units: str, path: Path) -> str:
+def resolve_units(info: TopicInfo, units: Units, path: Path) -> Units:
     """deg or rad: explicit, or inferred only where the message type says so."""
-    if units != "auto":
+    if units is not Units.auto:
         return units
     if info.msgtype == JOINT_STATE:
-        return "rad"
+        return Units.rad
     if info.msgtype in DEGREE_TYPES:
-        return "deg"
-    msg = f"{path}: cannot tell the units of {info.msgtype} on {info.topic}; pass --units deg or --units rad"
+        return Units.deg
+    msg = f"{path}: cannot tell the units of {info.msgtype} on {info.topic}; give `units` (deg or rad)"
     raise UsageError(msg)
 
 
-def extract_joints(data: TopicData, path: Path, *, fields: list[FieldSpec] | None, units: str) -> JointSamples:
+def extract_joints(data: TopicData, path: Path, *, fields: list[FieldSpec] | None, units: Units) -> JointSamples:
     """All joint columns of a topic, converted to radians; raises on unreadable or non-finite data."""
     info = data.info
     unit = resolve_units(info, units, path)
     if info.msgtype != JOINT_STATE and fields is None:
         if info.msgtype not in DEGREE_TYPES:
-            msg = f"{path}: {info.topic} is {info.msgtype}; name its numeric fields with --fields"
+            msg = f"{path}: {info.topic} is {info.msgtype}; name its numeric fields (`fields`)"
             raise UsageError(msg)
         fields = default_fields(info)
     if info.encoding == "json":
         names, positions, header = _extract_json(data, path, fields)
     else:
         names, positions, header = _extract_binary(data, path, fields)
-    if unit == "deg":
+    if unit is Units.deg:
         positions = np.radians(positions)
     bad = ~np.isfinite(positions)
     if bad.any():
@@ -105,7 +86,7 @@ def extract_joints(data: TopicData, path: Path, *, fields: list[FieldSpec] | Non
             f"value for joint {names[col]}"
         )
         raise RecordingError(msg)
-    return JointSamples(names, positions, data.log_times, header, f"{unit} ({info.msgtype})")
+    return JointSamples(names, positions, data.log_times, header)
 
 
 def _extract_binary(

@@ -11,6 +11,7 @@ import numpy as np
 
 from ferlctl.errors import RecordingError, UsageError
 from ferlctl.scene import Objects, parse_objects
+from ferlctl.vocabulary import Order
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -26,9 +27,7 @@ class Segment:
     start_label: float | None = None
     end_label: float | None = None
     objects: Objects = field(default_factory=dict)
-    trimmed_start: int = 0
-    trimmed_end: int = 0
-    order: str | None = None
+    order: Order | None = None
 
 
 def _label(value: object, what: str, where: str) -> float | None:
@@ -45,11 +44,11 @@ def _label(value: object, what: str, where: str) -> float | None:
     return label
 
 
-def _order(value: object, where: str) -> str | None:
+def _order(value: object, where: str) -> Order | None:
     if value is None:
         return None
-    if value in {"increasing", "decreasing"}:
-        return str(value)
+    if value in set(Order):
+        return Order(str(value))
     msg = f"{where}: annotation order {value!r} is neither increasing nor decreasing"
     raise RecordingError(msg)
 

@@ -11,6 +11,7 @@ through ``ferlctl ingest`` as a lab's recordings.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -19,10 +20,12 @@ import torch
 from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.seeding import rng as seeded_rng
+from ferlctl.vocabulary import Format, Order
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.scene import Objects
+    from ferlctl.scene import Objects, Scene
 
 
 @dataclass(frozen=True)
@@ -68,13 +71,12 @@ def simulate_traces(
     """``count`` joint-space traces from high to low ground-truth value (high first)."""
     style = style or TeacherStyle()
     if count < 1:
-        msg = f"-n {count}: simulate at least one trace"
-        raise UsageError(msg)
+        raise UsageError("simulate at least one trace", parameter="count", value=count)
     feature = resolve(gt)
     builder = RawStateBuilder(model, list(objects))
     obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
     ee_z = builder.layout.columns.index(f"{model.ee_frame}.z")
-    rng = np.random.default_rng(seed)
+    rng = seeded_rng(seed)
     with torch.no_grad():
         candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(model.joint_names))))
         states = builder(candidates, obj if len(objects) else None)
@@ -111,3 +113,59 @@ def simulate_traces(
         if not active.any():
             break
     return [np.asarray(p) if len(p) > 1 else np.repeat(np.asarray(p), 2, axis=0) for p in paths]
+
+
+@dataclass(frozen=True)
+class SimulatedRecording:
+    """What a simulated teaching session wrote."""
+
+    path: Path
+    traces: list[np.ndarray]
+    order: Order
+    fmt: Format
+
+
+def simulate_recording(
+    output: Path,
+    model: RobotModel,
+    scene: Scene | None,
+    gt: str,
+    count: int,
+    *,
+    seed: int,
+    fmt: Format = Format.mcap,
+    order: Order = Order.decreasing,
+) -> SimulatedRecording:
+    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
+    from ferlctl import __version__
+    from ferlctl.artefacts import sha256_path, staged_path
+    from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
+
+    objects = scene.objects if scene else {}
+    traces = simulate_traces(model, objects, gt, count, seed=seed)  # high -> low
+    if order is Order.increasing:
+        traces = [t[::-1] for t in traces]
+    record = {
+        "stage": "simulate traces",
+        "ferlctl_version": __version__,
+        "ground_truth": gt,
+        "seed": str(seed),
+        "traces": str(count),
+        "order": str(order),
+        "robot": model.source,
+        "urdf_sha256": model.urdf_sha256,
+        "scene": scene.source or "" if scene else "",
+        "scene_sha256": sha256_path(Path(scene.source)) if scene and scene.source else "",
+    }
+    session = Session(
+        traces,
+        model.joint_names,
+        hold=5,
+        order=str(order),
+        provenance=record,
+        objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
+    )
+    writer = {Format.ros1: write_ros1, Format.ros2: write_rosbag2, Format.mcap: write_mcap}[fmt]
+    with staged_path(output) as target:
+        writer(target, session)
+    return SimulatedRecording(output, traces, order, fmt)

@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from ferlctl.groundtruth import BUILTIN, evaluate_gt
-from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.kinematics.model import RobotModel
 from tests.conftest import assert_user_error, load_arrays, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -126,7 +126,7 @@ def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str]) -> Path:
     )
     assert run_cli("ingest", sim, "-o", traces).code == 0
     assert run_cli("states", traces, "-o", states).code == 0
-    result = run_cli("learn-feature", states, *learn, "--seed", teacher_seed, "-o", feature)
+    result = run_cli("learn-feature", states, *learn, "--seeds", teacher_seed, "-o", feature)
     assert result.code == 0, result.stderr
     return feature
 

@@ -12,18 +12,17 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from ferlctl.artefacts import read_table
-from ferlctl.features.learn import LearnOptions, StatesData, learn_features, load_feature
+from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features, load_feature, write_features
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.trainer import (
     MemberData,
-    TrainConfig,
-    _epoch_batches,
+    epoch_batches,
     ferl_loss,
     stacked_gradients,
     train_ensemble,
 )
 from ferlctl.features.tuples import TraceSpec, build_tuples
+from ferlctl.kinematics.states import read_states
 from tests.conftest import assert_user_error, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,7 +97,7 @@ def test_trainer_equals_torch_adam_with_autograd() -> None:
     torch.set_flush_denormal(True)
     try:
         for _ in range(config.epochs):
-            batches = _epoch_batches([MemberData(11, tuples, np.arange(12))], [shuffles], config.batch)
+            batches = epoch_batches([MemberData(11, tuples, np.arange(12))], [shuffles], config.batch)
             for idx, y, w, on in zip(
                 batches["idx"][0], batches["y"][0], batches["w"][0], batches["active"][0], strict=True
             ):
@@ -322,7 +321,7 @@ def test_same_command_same_weights(coffee_states: Path, tmp_path: Path) -> None:
                 "4",
                 "--epochs",
                 "4",
-                "--seed",
+                "--seeds",
                 "7",
                 "-o",
                 tmp_path / name,
@@ -341,9 +340,8 @@ def quality(states: Path, gt: str, subspace: str | None, seeds: tuple[int, ...])
     from ferlctl.groundtruth import evaluate_gt
     from ferlctl.kinematics.model import RobotModel
 
-    table, meta = read_table(states, "states", ("states",))
-    data = StatesData.from_table(table, meta, str(states))
-    objects = {n: tuple(v) for n, v in meta["traces"][0]["objects"].items()}
+    data = StatesData.from_states(read_states(states))
+    objects = {n: tuple(v) for n, v in data.meta["traces"][0]["objects"].items()}
     test_x, layout = make_testset(RobotModel.load(), objects, 10_000, seed=0)
     truth = evaluate_gt(gt, torch.as_tensor(test_x), layout)
     above = torch.as_tensor(test_x[:, layout.columns.index(f"{layout.ee_frame}.z")] > 0)
@@ -351,9 +349,7 @@ def quality(states: Path, gt: str, subspace: str | None, seeds: tuple[int, ...])
     scores = []
     for feature in learn_features(data, options):
         path = states.parent / f"q-{gt}-{feature.member.seed}"
-        from ferlctl.features.learn import feature_json, write_feature
-
-        write_feature(path, feature, feature_json(feature, data, options, 1, {"ferlctl_version": "test"}))
+        write_features(path, [feature], data, options, 1, {"ferlctl_version": "test"})
         loaded = load_feature(path)
         idx = [layout.columns.index(c) for c in loaded.columns]
         scores.append(

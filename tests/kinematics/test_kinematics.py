@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from ferlctl.errors import KinematicsError
-from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.kinematics.model import RobotModel
 from tests.conftest import assert_user_error, load_arrays, run_cli, validate_artefact
 
 FEATURES = ["betweenobjects", "coffee", "laptop", "proxemics"]

@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from ferlctl.recordings.ingest import IngestOptions, ingest
+from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
 from tests.conftest import assert_user_error, load_arrays, run_cli, validate_artefact
 
@@ -339,12 +339,12 @@ def test_annotation_start_without_end_and_duplicate_stamps(tmp_path: Path) -> No
     assert [(s.start, s.stop) for s in kept] == [(3, 7)]
     assert dropped == [1]
     from ferlctl.errors import RecordingError
-    from ferlctl.recordings.ingest import _check_times
+    from ferlctl.recordings.dataset import check_times
 
     with pytest.raises(RecordingError, match="duplicated"):
-        _check_times(np.array([1, 2, 2, 3]), "x", "log")
+        check_times(np.array([1, 2, 2, 3]), "x", "log")
     with pytest.raises(RecordingError, match="out of order"):
-        _check_times(np.array([1, 3, 2]), "x", "header")
+        check_times(np.array([1, 3, 2]), "x", "header")
 
 
 def test_usage_errors_exit_2(tmp_path: Path) -> None:

@@ -1,55 +1,29 @@
-"""The ingest stage: recordings -> one Parquet table of joint states, one row per state."""
+"""The ingest stage: recordings -> one Parquet dataset of traces (joint states, one row per state)."""
 
 from __future__ import annotations
 
-import functools
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 
 from ferlctl.errors import RecordingError, UsageError
+from ferlctl.progress import SILENT
 from ferlctl.recordings import segment as seg
-from ferlctl.recordings.joints import FieldSpec, extract_joints, is_joint_topic
-from ferlctl.recordings.sources import Recording, expand_inputs, open_recording
+from ferlctl.recordings.containers import expand_inputs, open_recording
+from ferlctl.recordings.joints import extract_joints, is_joint_topic
+from ferlctl.vocabulary import Order, TimeBasis
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-    from pathlib import Path
-
+    from ferlctl.progress import Progress
+    from ferlctl.recordings.base import Recording
     from ferlctl.recordings.joints import JointSamples
-    from ferlctl.scene import Scene
+    from ferlctl.recordings.options import IngestOptions
 
 STRING_TYPE = "std_msgs/msg/String"
 SCHEMA_VERSION = 1
-
-
-@dataclass(frozen=True)
-class IngestOptions:
-    """Everything that shapes an ingest besides the input paths (recorded in the provenance)."""
-
-    fmt: str | None = None
-    topic: str | None = None
-    joints: list[str] | None = None
-    fields: list[FieldSpec] | None = None
-    units: str = "auto"
-    time: str = "log"
-    annotations: str | None = None
-    segments: Path | None = None
-    trim: float = 1e-3
-    kind: str = "traces"
-    order: str | None = None  # None: as the annotations say, else increasing
-    scene: Scene | None = None
-    salvage: bool = False
-
-    def parameters(self) -> dict[str, Any]:
-        """JSON-ready parameters for provenance."""
-        params = asdict(self)
-        params["segments"] = str(self.segments) if self.segments else None
-        params["scene"] = self.scene.source if self.scene else None
-        params["fields"] = [f"{f.source}={f.name}" for f in self.fields] if self.fields else None
-        return params
 
 
 @dataclass
@@ -59,6 +33,7 @@ class IngestResult:
     table: pa.Table
     dataset: dict[str, Any]
     traces: list[dict[str, Any]]
+    inputs: list[Path]
     notes: list[str] = field(default_factory=list)
 
 
@@ -74,9 +49,9 @@ def _pick_topic(recording: Recording, options: IngestOptions) -> str:
         return candidates[0]
     if not candidates:
         listed = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(recording.topics.items()))
-        msg = f"{recording.path}: no joint-state topic found; pass --topic (and --fields) among: {listed}"
+        msg = f"{recording.path}: no joint-state topic found; name one with `topic` (and `fields`) among: {listed}"
     else:
-        msg = f"{recording.path}: several joint topics, pick one with --topic: {', '.join(candidates)}"
+        msg = f"{recording.path}: several joint topics, pick one with `topic`: {', '.join(candidates)}"
     raise UsageError(msg)
 
 
@@ -94,7 +69,8 @@ def _annotation_topic(recording: Recording, options: IngestOptions) -> str | Non
     return found[0] if len(found) == 1 else None
 
 
-def _check_times(times: np.ndarray, where: str, basis: str) -> None:
+def check_times(times: np.ndarray, where: str, basis: str) -> None:
+    """Stamps must strictly increase: a duplicate or a step back is named with its message index."""
     steps = np.diff(times)
     if (steps <= 0).any():
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
@@ -127,13 +103,13 @@ def _segments(
 def ingest(
     inputs: list[Path],
     options: IngestOptions,
-    progress: Callable[[str, int, int], None] | None = None,
+    progress: Progress = SILENT,
 ) -> IngestResult:
     """Read, segment, trim and validate every recording; raise a FerlError on any bad input."""
     recordings = expand_inputs(inputs)
     if options.segments is not None and len(recordings) > 1:
-        msg = f"--segments {options.segments} describes one recording, but {len(recordings)} were given"
-        raise UsageError(msg)
+        msg = f"{options.segments} describes one recording, but {len(recordings)} were given"
+        raise UsageError(msg, parameter="segments", value=str(options.segments))
     columns: dict[str, list[np.ndarray]] = {"trace": [], "step": [], "log_time_ns": [], "header_time_ns": []}
     joint_rows: list[np.ndarray] = []
     traces: list[dict[str, Any]] = []
@@ -147,20 +123,18 @@ def ingest(
         annotation = _annotation_topic(recording, options)
         wanted = [topic] + ([annotation] if annotation else [])
         total = sum(recording.topics[t].count for t in wanted)
-        if progress is not None:
-            progress(path.name, 0, total)
-        advance = functools.partial(_advance, progress, path.name, total) if progress else None
-        data = recording.read(wanted, advance)
+        progress.start(path.name, total)
+        data = recording.read(wanted, progress)
         samples = extract_joints(data[topic], path, fields=options.fields, units=options.units)
         topics_used.add((topic, data[topic].info.msgtype))
-        if options.time == "header":
+        if options.time is TimeBasis.header:
             if samples.header_times is None:
-                msg = f"{path}: {topic} messages carry no header stamp; use --time log"
+                msg = f"{path}: {topic} messages carry no header stamp; use the log time (`time`)"
                 raise UsageError(msg)
             times = samples.header_times
         else:
             times = samples.log_times
-        _check_times(times, f"{path}: {topic}", options.time)
+        check_times(times, f"{path}: {topic}", options.time)
         have_header = have_header and samples.header_times is not None
         selected = _select_joints(samples, options.joints, path)
         if names is None:
@@ -212,9 +186,9 @@ def ingest(
         msg = "the annotations state both increasing and decreasing traces; ingest them separately"
         raise RecordingError(msg)
     if options.order is not None and stated and stated != {options.order}:
-        notes.append(f"--order {options.order} overrides the annotations' {stated.pop()}")
-    order_source = "--order" if options.order else "annotations" if stated else "default"
-    order = options.order or (stated.pop() if stated else "increasing")
+        notes.append(f"the given order {options.order} overrides the annotations' {stated.pop()}")
+    order_source = "option" if options.order else "annotations" if stated else "default"
+    order = options.order or (Order(stated.pop()) if stated else Order.increasing)
     scene_names = list(options.scene.objects) if options.scene else []
     object_names = list(dict.fromkeys([*scene_names, *(n for t in traces for n in t["objects"])]))
     table = _table(columns, joint_rows, names, have_header=have_header)
@@ -233,11 +207,9 @@ def ingest(
         "trace_count": len(traces),
         "state_count": table.num_rows,
     }
-    return IngestResult(table, dataset, traces, notes)
-
-
-def _advance(progress: Callable[[str, int, int], None], label: str, total: int, count: int) -> None:
-    progress(label, count, total)
+    extra = [options.segments] if options.segments else []
+    extra += [Path(options.scene.source)] if options.scene and options.scene.source else []
+    return IngestResult(table, dataset, traces, recordings + extra, notes)
 
 
 def _select_joints(samples: JointSamples, joints: list[str] | None, path: Path) -> list[int]:

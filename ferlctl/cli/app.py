@@ -1,0 +1,87 @@
+"""The ferlctl command line: the typer app, its stage modules, and where a FerlError becomes one line.
+
+Each stage module holds plain functions (one per command) and never imports this module; the app
+registers them here. Heavy imports happen inside the commands, so ``ferlctl --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from typing import Annotated
+
+import typer
+
+from ferlctl import __version__
+from ferlctl.cli import evaluate, features, ingest, simulate, states
+from ferlctl.cli.options import flag, render_message, render_value
+from ferlctl.errors import FerlError
+
+app = typer.Typer(
+    name="ferlctl",
+    help="Feature Expansive Reward Learning from recorded robot sessions: recordings -> traces -> "
+    "raw states -> learned features -> evaluation reports.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+)
+kinematics_app = typer.Typer(help="Check robot models against recorded frames.", no_args_is_help=True)
+simulate_app = typer.Typer(help="Simulated teachers for robot-free runs.", no_args_is_help=True)
+
+app.command("ingest")(ingest.ingest)
+app.command("states")(states.states)
+kinematics_app.command("check")(states.kinematics_check)
+app.add_typer(kinematics_app, name="kinematics")
+app.command("select-subspace")(features.select_subspace)
+app.command("learn-feature")(features.learn_feature)
+app.command("show")(features.show)
+app.command("apply")(features.apply)
+app.command("testset")(evaluate.testset)
+app.command("evaluate")(evaluate.evaluate)
+simulate_app.command("traces")(simulate.simulate_traces)
+app.add_typer(simulate_app, name="simulate")
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"ferlctl {__version__}")
+        raise typer.Exit
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """ferlctl: FERL (Bobu et al., HRI 2021) as a command-line pipeline."""
+
+
+def message(err: FerlError) -> str:
+    """A library error in the CLI's words: parameters spelled as the flags that set them."""
+    text = render_message(err.message)
+    if err.parameter is None:
+        return text
+    return f"{flag(err.parameter)} {render_value(err.value)}: {text}"
+
+
+def _terminate(signum: int, _frame: object) -> None:
+    """SIGTERM ends a run like Ctrl-C: temporary files are removed on the way out."""
+    raise KeyboardInterrupt
+
+
+def main() -> None:
+    """Console entry point: user errors become one line on stderr and a non-zero exit code."""
+    from ferlctl.cli import display
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        app()  # standalone: usage errors exit 2 with click's message
+    except FerlError as err:
+        display.error(message(err))
+        sys.exit(err.exit_code)
+    except KeyboardInterrupt:
+        display.error("interrupted; nothing was written")
+        sys.exit(130)

@@ -1,0 +1,88 @@
+"""Everything the CLI shows: the two consoles, the progress bar, tables and notes.
+
+Consoles never interpret markup: paths, topic names and parser messages come from users' files, and
+``[@name='pr2']`` must print as written.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+from rich.table import Table
+from rich.text import Text
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Iterator, Sequence
+
+#: Messages, notes and progress (stderr), and results (stdout).
+console = Console(stderr=True, markup=False, highlight=False)
+out = Console(markup=False, highlight=False)
+
+
+class ProgressBar:
+    """The library's progress protocol drawn as a rich bar (silent when stderr is not a terminal)."""
+
+    def __init__(self, bar: Progress, description: str) -> None:
+        self._bar, self._description = bar, description
+        self._task: TaskID = bar.add_task(description, total=None)
+
+    def start(self, label: str, total: int) -> None:
+        """A new phase: reset the bar to ``total``."""
+        self._bar.reset(self._task, total=total, description=f"{self._description} {label}".strip())
+
+    def advance(self, count: int = 1) -> None:
+        """Advance the current phase."""
+        self._bar.advance(self._task, count)
+
+
+@contextmanager
+def progress_bar(description: str) -> Iterator[ProgressBar]:
+    """A transient bar for one stage."""
+    with Progress(
+        TextColumn("{task.description}", style="bold", markup=False),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
+    ) as bar:
+        yield ProgressBar(bar, description)
+
+
+def table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]], *, right: Sequence[str] = ()) -> None:
+    """Print a result table on stdout."""
+    result = Table(title=title)
+    for column in columns:
+        result.add_column(column, justify="right" if column in right else "left")
+    for row in rows:
+        result.add_row(*row)
+    out.print(result)
+
+
+def facts(title: str, rows: Iterable[tuple[str, str]]) -> None:
+    """Print a two-column key/value table on stdout."""
+    result = Table(title=title, show_header=False)
+    result.add_column("key", style="bold")
+    result.add_column("value")
+    for key, value in rows:
+        result.add_row(key, value)
+    out.print(result)
+
+
+def note(text: str) -> None:
+    """A remark on stderr (salvage reports, overrides)."""
+    console.print(Text.assemble(("note: ", "yellow"), text))
+
+
+def warning(text: str) -> None:
+    """A warning on stderr (a result the user should not trust blindly)."""
+    console.print(Text.assemble(("warning: ", "yellow"), text))
+
+
+def error(text: str) -> None:
+    """The one line of a failed command, on stderr."""
+    console.print(Text.assemble(("error: ", "bold red"), text), soft_wrap=True)

@@ -1,0 +1,96 @@
+"""``ferlctl testset`` (uniform evaluation states) and ``ferlctl evaluate`` (features x ground truth -> report)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ferlctl.cli.options import OutputFile, RobotOption, SceneOption, UrdfOption, parameters
+
+GtOption = Annotated[
+    str,
+    typer.Option(
+        metavar="NAME",
+        help="Ground truth: table, coffee, laptop, human, proxemics, between_objects, or module:function.",
+    ),
+]
+
+
+def testset(
+    output: OutputFile,
+    scene: SceneOption = None,
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    n: Annotated[int, typer.Option("-n", metavar="N", help="Number of test states.")] = 10_000,
+    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the joint-angle draw.")] = 0,
+    above_table: Annotated[
+        bool, typer.Option("--above-table", help="Keep only states with the end effector above the table.")
+    ] = False,
+) -> None:
+    """Draw evaluation states: joint angles uniform in [0, 2pi), through the kinematics stage."""
+    recorded = parameters(locals())
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.cli import display
+    from ferlctl.evaluate.testset import testset_states
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+
+    set_threads(1)
+    model = RobotModel.load(robot, urdf)
+    result = testset_states(model, load_scene(scene).objects if scene else {}, n, seed=seed, above_table=above_table)
+    inputs = [p for p in (scene, urdf) if p]
+    write_table(output, result.table, {**result.metadata, "provenance": provenance("testset", inputs, recorded)})
+    z = result.table.column(f"{model.ee_frame}.z").to_numpy()
+    display.out.print(
+        f"{output}: {result.table.num_rows} test states of {len(result.table.column_names) - 2} columns, "
+        f"{int((z > 0).sum())} with the end effector above the table"
+    )
+
+
+def evaluate(
+    feature_dirs: Annotated[
+        list[Path],
+        typer.Argument(metavar="FEATURE...", help="FEATURE_DIRs or ensemble folders (seeds x numbers of traces)."),
+    ],
+    gt: GtOption,
+    testset: Annotated[Path, typer.Option(metavar="FILE", help="Test set from `ferlctl testset`.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="DIR", help="REPORT_DIR to write (report.json, report.html).")
+    ],
+    clip: Annotated[
+        bool,
+        typer.Option("--clip/--no-clip", help="Clip normalised outputs to [0, 1], the feature's range by definition."),
+    ] = True,
+) -> None:
+    """MSE and MSE_norm of learned features against a ground truth, with the paper's figures."""
+    from ferlctl.cli import display
+    from ferlctl.evaluate.scoring import evaluate as run_evaluate
+    from ferlctl.evaluate.scoring import write_report
+    from ferlctl.runtime import set_threads
+
+    set_threads(1)
+    with display.progress_bar("") as bar:
+        report = run_evaluate(feature_dirs, gt, testset, clip=clip, parameters={"gt": gt, "clip": clip}, progress=bar)
+    write_report(output, report)
+    doc = report.document
+    display.table(
+        f"{gt}: {len(doc['features'])} feature(s) on {doc['testset']['states']} test states "
+        f"(clip {'on' if clip else 'off'})",
+        ("traces", "features", "MSE", "MSE_norm", "MSE const 0", "MSE_norm above table"),
+        (
+            (
+                n,
+                str(g["all"]["mse"]["n"]),
+                f"{g['all']['mse']['mean']:.4f} +- {g['all']['mse']['sem']:.4f}",
+                f"{g['all']['mse_norm']['mean']:.4f} +- {g['all']['mse_norm']['sem']:.4f}",
+                f"{g['all']['mse_zero']['mean']:.4f}",
+                f"{g['above_table']['mse_norm']['mean']:.4f}",
+            )
+            for n, g in doc["groups"].items()
+        ),
+        right=("traces", "features", "MSE", "MSE_norm", "MSE const 0", "MSE_norm above table"),
+    )
+    display.out.print(f"report: {output / 'report.html'}")

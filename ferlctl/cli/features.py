@@ -1,0 +1,260 @@
+"""``ferlctl learn-feature``, ``select-subspace``, ``show`` and ``apply``: the feature stages."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ferlctl.cli.options import (
+    OutputFile,
+    SeedsOption,
+    ThreadsOption,
+    TraceIdsOption,
+    TracesOption,
+    parameters,
+    parse_candidates,
+    parse_int_list,
+    parse_seeds,
+    parse_subspace,
+)
+from ferlctl.features.options import DEFAULT_CANDIDATES, LearnOptions, TrainConfig
+
+if TYPE_CHECKING:
+    from ferlctl.features.learn import StatesData
+
+_TRAIN = TrainConfig()
+_LEARN = LearnOptions()
+StatesArgument = Annotated[Path, typer.Argument(metavar="STATES", help="States Parquet from `ferlctl states`.")]
+CandidatesOption = Annotated[
+    str,
+    typer.Option(
+        metavar="LIST", help="Comma-separated candidate subspaces (groups joined by +) for automatic selection."
+    ),
+]
+SelectionEpochsOption = Annotated[int, typer.Option(metavar="N", help="Epochs per candidate in subspace selection.")]
+SelectionFoldsOption = Annotated[
+    int, typer.Option(metavar="1|2", help="1: the paper's single half split; 2: both halves held out in turn.")
+]
+_CANDIDATES = ",".join("+".join(c) for c in DEFAULT_CANDIDATES)
+
+
+def _states_data(path: Path) -> StatesData:
+    from ferlctl.features.learn import StatesData
+    from ferlctl.kinematics.states import read_states
+
+    return StatesData.from_states(read_states(path))
+
+
+def learn_feature(
+    states: StatesArgument,
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", metavar="DIR", help="FEATURE_DIR to write (an ensemble of seed-<s>/ for several seeds)."
+        ),
+    ],
+    subspace: Annotated[
+        str,
+        typer.Option(
+            metavar="GROUPS", help="'auto' (held-out selection) or column groups, e.g. positions+ee_rotation."
+        ),
+    ] = "auto",
+    candidates: CandidatesOption = _CANDIDATES,
+    subspace_from: Annotated[
+        Path | None, typer.Option(metavar="FILE", help="Reuse the choice in a SUBSPACE.json from `select-subspace`.")
+    ] = None,
+    traces: TracesOption = None,
+    trace_ids: TraceIdsOption = None,
+    seeds: SeedsOption = "0",
+    layers: Annotated[int, typer.Option(metavar="N", help="Hidden layers.")] = _TRAIN.layers,
+    units: Annotated[int, typer.Option(metavar="N", help="Units per hidden layer.")] = _TRAIN.units,
+    epochs: Annotated[int, typer.Option(metavar="N", help="Training epochs.")] = _TRAIN.epochs,
+    batch: Annotated[int, typer.Option(metavar="N", help="Tuples per batch.")] = _TRAIN.batch,
+    lr: Annotated[float, typer.Option(metavar="LR", help="Adam learning rate.")] = _TRAIN.lr,
+    weight_decay: Annotated[float, typer.Option(metavar="WD", help="Adam (L2) weight decay.")] = _TRAIN.weight_decay,
+    equivalence_repeat: Annotated[
+        int, typer.Option(metavar="N", help="Copies of every start-start/end-end tuple.")
+    ] = _LEARN.repeat,
+    equivalence_weight: Annotated[
+        float, typer.Option(metavar="W", help="Loss weight of those tuples.")
+    ] = _LEARN.equivalence_weight,
+    selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
+    selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    threads: ThreadsOption = None,
+) -> None:
+    """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
+    recorded = parameters(locals(), exclude=("states",))
+    from ferlctl.artefacts import provenance
+    from ferlctl.cli import display
+    from ferlctl.errors import UsageError
+    from ferlctl.features.learn import learn_features, subspace_from_file
+    from ferlctl.features.store import write_features
+    from ferlctl.runtime import set_threads, threads_for_ensemble
+
+    data = _states_data(states)
+    if subspace_from is not None and subspace != "auto":
+        raise UsageError("give either `subspace` or `subspace_from`")
+    origin = subspace_from_file(subspace_from) if subspace_from is not None else None
+    groups = list(origin.choice["groups"]) if origin else None if subspace == "auto" else parse_subspace(subspace)
+    options = LearnOptions(
+        subspace=groups,
+        subspace_origin=origin,
+        candidates=parse_candidates(candidates),
+        traces=traces,
+        trace_ids=parse_int_list(trace_ids, "trace_ids"),
+        seeds=parse_seeds(seeds),
+        config=TrainConfig(layers=layers, units=units, epochs=epochs, batch=batch, lr=lr, weight_decay=weight_decay),
+        selection_epochs=selection_epochs,
+        selection_folds=selection_folds,
+        repeat=equivalence_repeat,
+        equivalence_weight=equivalence_weight,
+    )
+    threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    with display.progress_bar("learning") as bar:
+        learned = learn_features(data, options, bar)
+    inputs = [states] + ([subspace_from] if subspace_from else [])
+    record = provenance("learn-feature", inputs, {**recorded, "seeds": list(options.seeds)})
+    write_features(output, learned, data, options, threads, record)
+    display.table(
+        f"{output}: {len(learned)} feature(s)",
+        ("seed", "subspace", "inputs", "traces", "tuples", "final loss", "held-out losses"),
+        (
+            (
+                str(f.member.seed),
+                "+".join(f.groups),
+                str(len(f.columns)),
+                str(len(f.traces)),
+                str(len(f.tuples)),
+                f"{f.member.losses[-1]:.4f}",
+                ", ".join(f"{k} {v:.3f}" for k, v in f.selection.scores.items()) if f.selection else "-",
+            )
+            for f in learned
+        ),
+    )
+    for f in learned:
+        if f.member.degenerate:
+            display.warning(
+                f"seed {f.member.seed}: the network collapsed to a constant output over its training states; "
+                "this feature is 0 everywhere (try another seed or more traces)"
+            )
+
+
+def select_subspace(
+    states: StatesArgument,
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="FILE", help="SUBSPACE.json to write.")],
+    candidates: CandidatesOption = _CANDIDATES,
+    traces: TracesOption = None,
+    trace_ids: TraceIdsOption = None,
+    seeds: SeedsOption = "0",
+    selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
+    selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    threads: ThreadsOption = None,
+) -> None:
+    """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
+    recorded = parameters(locals(), exclude=("states",))
+    from ferlctl.artefacts import provenance, write_json
+    from ferlctl.cli import display
+    from ferlctl.features.learn import select_subspace_document
+    from ferlctl.runtime import set_threads, threads_for_ensemble
+
+    data = _states_data(states)
+    options = LearnOptions(
+        candidates=parse_candidates(candidates),
+        traces=traces,
+        trace_ids=parse_int_list(trace_ids, "trace_ids"),
+        seeds=parse_seeds(seeds),
+        selection_epochs=selection_epochs,
+        selection_folds=selection_folds,
+    )
+    set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    with display.progress_bar("selecting") as bar:
+        document = select_subspace_document(data, options, provenance("select-subspace", [states], recorded), bar)
+    write_json(output, document)
+    display.table(
+        f"{output}: choice {document['choice']['name']}",
+        ("candidate", "votes", "mean held-out loss"),
+        ((c["name"], str(c["votes"]), f"{c['mean_held_out_loss']:.4f}") for c in document["candidates"]),
+        right=("votes", "mean held-out loss"),
+    )
+
+
+def show(
+    feature_dir: Annotated[
+        Path,
+        typer.Argument(metavar="FEATURE", help="A FEATURE_DIR or an ensemble folder from `ferlctl learn-feature`."),
+    ],
+) -> None:
+    """Summarise a learned feature (or every member of an ensemble)."""
+    from ferlctl.cli import display
+    from ferlctl.features.store import load_features
+
+    features = load_features([feature_dir])
+    if len(features) > 1:
+        losses = [f.document["loss_curve"][-1] for f in features]
+        display.table(
+            f"{feature_dir}: ensemble of {len(features)} features (final loss {min(losses):.4f} .. {max(losses):.4f})",
+            ("member", "subspace", "traces", "trace ids", "final loss"),
+            (
+                (
+                    f.path.name,
+                    "+".join(f.document["subspace"]["groups"]),
+                    str(len(f.document["traces"]["ids"])),
+                    ",".join(map(str, f.document["traces"]["ids"])),
+                    f"{f.document['loss_curve'][-1]:.4f}",
+                )
+                for f in features
+            ),
+            right=("traces", "final loss"),
+        )
+        return
+    doc = features[0].document
+    sub, arch, tr, t = doc["subspace"], doc["architecture"], doc["traces"], doc["training"]
+    rows = [("subspace", f"{'+'.join(sub['groups'])} ({len(sub['columns'])} columns, {sub['mode']})")]
+    if sub.get("selection") and "held_out_loss" in sub["selection"]:
+        rows.append(
+            ("held-out losses", ", ".join(f"{k} {v:.4f}" for k, v in sub["selection"]["held_out_loss"].items()))
+        )
+    rows += [
+        (
+            "network",
+            f"{arch['layers']} x {arch['units']} {arch['hidden_activation']}, {arch['output_activation']} output",
+        ),
+        ("traces", f"{len(tr['ids'])} ({tr['order']}), {tr['states']} states, {tr['tuples']['total']} tuples"),
+        ("trace ids", ",".join(map(str, tr["ids"]))),
+        (
+            "training",
+            f"seed {t['seed']}, {t['epochs']} epochs, batch {t['batch']}, lr {t['lr']}, "
+            f"weight decay {t['weight_decay']}, {t['threads']} thread(s)",
+        ),
+        ("loss", f"{doc['loss_curve'][0]:.4f} -> {doc['loss_curve'][-1]:.4f}"),
+        ("normaliser", f"[{doc['normaliser']['min']:.4g}, {doc['normaliser']['max']:.4g}]"),
+        ("ferlctl", doc["provenance"]["ferlctl_version"]),
+    ]
+    display.facts(str(feature_dir), rows)
+
+
+def apply(
+    feature_dir: Annotated[Path, typer.Argument(metavar="FEATURE", help="A FEATURE_DIR.")],
+    states: Annotated[
+        Path, typer.Argument(metavar="STATES", help="States Parquet (states or a test set with the feature's columns).")
+    ],
+    output: OutputFile,
+    clip: Annotated[bool, typer.Option("--clip/--no-clip", help="Clip the normalised value to [0, 1].")] = True,
+) -> None:
+    """Evaluate a learned feature on states."""
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.cli import display
+    from ferlctl.features.store import apply_feature, load_feature, values_summary
+    from ferlctl.kinematics.states import read_states
+
+    feature = load_feature(feature_dir, clip=clip)
+    result = apply_feature(feature, read_states(states))
+    meta = {
+        "values": {"feature": str(feature_dir), "clip": clip},
+        "provenance": provenance("apply", [feature_dir, states], {"clip": clip}),
+    }
+    write_table(output, result, meta)
+    mean, low, high = values_summary(result)
+    display.out.print(f"{output}: {result.num_rows} values, mean {mean:.4f}, range [{low:.4f}, {high:.4f}]")

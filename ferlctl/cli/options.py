@@ -1,0 +1,130 @@
+"""Options several commands share, the parsing of CLI strings, and how parameters are spelled as flags.
+
+Defaults come from the library's option dataclasses; only the spelling lives here.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from ferlctl.errors import UsageError
+from ferlctl.features.options import DEFAULT_CANDIDATES
+from ferlctl.recordings.options import FieldSpec
+
+#: Library parameter names whose flag is not ``--<name with dashes>``.
+FLAG_OF = {"fmt": "--format", "count": "-n", "repeat": "--equivalence-repeat", "ee": "--ee"}
+
+
+def flag(parameter: str) -> str:
+    """How the CLI spells a library parameter."""
+    return FLAG_OF.get(parameter, "--" + parameter.replace("_", "-"))
+
+
+def render_value(value: object) -> str:
+    """A parameter's value as a user would type it."""
+    if isinstance(value, list | tuple):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def render_message(text: str) -> str:
+    """Library text with its `parameter` mentions spelled as flags."""
+    return re.sub(r"`([a-z][a-z_]*)`", lambda m: flag(m.group(1)), text)
+
+
+def parameters(arguments: dict[str, Any], *, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A command's options as the user gave them, for provenance (paths as text; inputs and output left out)."""
+    skipped = {"output", *exclude}
+    return {k: str(v) if isinstance(v, Path) else v for k, v in arguments.items() if k not in skipped}
+
+
+def csv_list(text: str | None) -> list[str] | None:
+    """``a,b,c`` as a list (None stays None)."""
+    return [p.strip() for p in text.split(",") if p.strip()] if text else None
+
+
+def parse_int_list(text: str | None, parameter: str) -> list[int] | None:
+    """``3,5,8`` as integers."""
+    if not text:
+        return None
+    try:
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise UsageError("give comma-separated whole numbers", parameter=parameter, value=text) from None
+
+
+#: Largest seed numpy and torch both take.
+MAX_SEED = 2**32 - 1
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``0``, ``0,3,5`` or ``0-9``."""
+    seeds: list[int] = []
+    try:
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            lo, _, hi = part.partition("-")
+            if hi and int(hi) < int(lo):
+                raise UsageError(f"the range {part} runs backwards", parameter="seeds", value=text)
+            seeds += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
+    except ValueError:
+        raise UsageError("use 0, 0,3,5 or 0-9", parameter="seeds", value=text) from None
+    if any(not 0 <= s <= MAX_SEED for s in seeds):
+        raise UsageError(f"seeds run from 0 to {MAX_SEED}", parameter="seeds", value=text)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise UsageError("give distinct seeds", parameter="seeds", value=text)
+    return tuple(seeds)
+
+
+def parse_fields(text: str | None) -> list[FieldSpec] | None:
+    """``joint1=j2s7s300_joint_1,joint2,...`` (a bare field keeps its own name)."""
+    if text is None:
+        return None
+    specs = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        source, _, name = item.partition("=")
+        specs.append(FieldSpec(source.strip(), (name or source).strip()))
+    if not specs:
+        raise UsageError("no field names given", parameter="fields", value=text)
+    return specs
+
+
+def parse_subspace(text: str) -> list[str]:
+    """``positions`` or ``positions+ee_rotation``: the column groups of one subspace."""
+    groups = [g.strip() for g in text.split("+") if g.strip()]
+    if not groups:
+        raise UsageError("empty subspace", parameter="subspace", value=text)
+    return groups
+
+
+def parse_candidates(text: str) -> tuple[tuple[str, ...], ...]:
+    """Comma-separated subspaces, e.g. ``positions,ee_rotation,positions+ee_rotation``."""
+    return tuple(tuple(parse_subspace(c)) for c in text.split(",")) if text else DEFAULT_CANDIDATES
+
+
+RobotOption = Annotated[
+    str | None, typer.Option("--robot", metavar="NAME", help="Embedded robot (default j2s7s300, the Kinova JACO2).")
+]
+UrdfOption = Annotated[Path | None, typer.Option("--urdf", metavar="FILE", help="URDF file of another robot.")]
+BaseOption = Annotated[str | None, typer.Option("--base", metavar="LINK", help="Root link of the chain (with --ee).")]
+EeOption = Annotated[
+    str | None, typer.Option("--ee", metavar="LINK", help="End-effector link (default: the last movable frame).")
+]
+SceneOption = Annotated[
+    Path | None, typer.Option("--scene", metavar="FILE", help="Scene YAML with named objects (xyz, metres).")
+]
+OutputFile = Annotated[Path, typer.Option("-o", "--output", metavar="FILE", help="File to write.")]
+TracesOption = Annotated[int | None, typer.Option("--traces", metavar="K", help="Sample K traces per seed.")]
+TraceIdsOption = Annotated[
+    str | None, typer.Option("--trace-ids", metavar="IDS", help="Comma-separated trace ids to train on.")
+]
+SeedsOption = Annotated[
+    str, typer.Option("--seeds", metavar="SEEDS", help="Seed(s): 0, 0,3,5 or 0-9; several train as one ensemble.")
+]
+ThreadsOption = Annotated[
+    int | None,
+    typer.Option("--threads", metavar="N", help="torch threads (default: 1 for one network, 2 for ensembles of 4+)."),
+]

@@ -1,0 +1,46 @@
+"""``ferlctl simulate traces``: a simulated teacher's feature traces, written as a real recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ferlctl.cli.evaluate import GtOption
+from ferlctl.cli.options import RobotOption, SceneOption, UrdfOption
+from ferlctl.vocabulary import Format, Order
+
+
+def simulate_traces(
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Recording to write (a directory for ros2).")
+    ],
+    gt: GtOption,
+    scene: SceneOption = None,
+    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of traces.")] = 20,
+    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
+    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of starts, noise and violations.")] = 0,
+    robot: RobotOption = None,
+    urdf: UrdfOption = None,
+    order: Annotated[
+        Order, typer.Option(help="Write traces high->low (decreasing, the paper's protocol) or low->high.")
+    ] = Order.decreasing,
+) -> None:
+    """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording."""
+    from ferlctl.cli import display
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+    from ferlctl.simulate.traces import simulate_recording
+
+    set_threads(1)
+    model = RobotModel.load(robot, urdf)
+    result = simulate_recording(
+        output, model, load_scene(scene) if scene else None, gt, count, seed=seed, fmt=fmt, order=order
+    )
+    lengths = [len(t) for t in result.traces]
+    display.out.print(
+        f"{output}: {len(lengths)} simulated {gt} traces ({order}), {min(lengths)}-{max(lengths)} states each, "
+        f"{fmt} with /ferl/annotations"
+    )

@@ -1,0 +1,86 @@
+"""How a feature is learned: typed options with the defaults stated once (the paper's appendix values).
+
+Torch-free, so the CLI can read the defaults without slowing ``--help``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from ferlctl.errors import UsageError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+#: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation.
+DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (("positions",), ("ee_rotation",))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyper-parameters; defaults are the paper's appendix "FERL Training Details"."""
+
+    layers: int = 2
+    units: int = 64
+    epochs: int = 100
+    batch: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 1e-3
+    beta1: float = 0.9
+    beta2: float = 0.999
+    eps: float = 1e-8
+
+    def __post_init__(self) -> None:
+        for name in ("layers", "units", "epochs", "batch"):
+            if getattr(self, name) < 1:
+                raise UsageError("must be at least 1", parameter=name, value=getattr(self, name))
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise UsageError("must be a positive number", parameter="lr", value=self.lr)
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise UsageError("must be a non-negative number", parameter="weight_decay", value=self.weight_decay)
+
+
+@dataclass(frozen=True)
+class SubspaceOrigin:
+    """Where a fixed subspace came from when it was not chosen here: a SUBSPACE.json's choice."""
+
+    file: Path
+    choice: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class LearnOptions:
+    """How to pick traces and subspace, and how to train."""
+
+    subspace: list[str] | None = None  # None: automatic selection
+    subspace_origin: SubspaceOrigin | None = None
+    candidates: tuple[tuple[str, ...], ...] = DEFAULT_CANDIDATES
+    traces: int | None = None  # None: all traces (or trace_ids)
+    trace_ids: list[int] | None = None
+    seeds: tuple[int, ...] = (0,)
+    config: TrainConfig = field(default_factory=TrainConfig)
+    selection_epochs: int = 10
+    selection_folds: int = 2  # 1: the paper's single split; 2: the halves also swap roles, scores averaged
+    repeat: int = 5  # copies of every start-start / end-end tuple
+    equivalence_weight: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.selection_epochs < 1:
+            raise UsageError("must be at least 1", parameter="selection_epochs", value=self.selection_epochs)
+        if self.selection_folds not in (1, 2):
+            msg = "must be 1 (the paper's single split) or 2 (both halves held out in turn)"
+            raise UsageError(msg, parameter="selection_folds", value=self.selection_folds)
+        if self.repeat < 0:
+            raise UsageError("must be 0 or more", parameter="repeat", value=self.repeat)
+        if not (math.isfinite(self.equivalence_weight) and self.equivalence_weight > 0):
+            raise UsageError("must be a positive number", parameter="equivalence_weight", value=self.equivalence_weight)
+        if self.trace_ids is not None and self.traces is not None:
+            raise UsageError("give a number of traces or trace ids, not both", parameter="traces", value=self.traces)
+        if self.trace_ids is not None and len(set(self.trace_ids)) != len(self.trace_ids):
+            raise UsageError("a trace may be named once", parameter="trace_ids", value=self.trace_ids)
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise UsageError("give one or more distinct seeds", parameter="seeds", value=list(self.seeds))
+        if not self.candidates:
+            raise UsageError("name at least one candidate subspace", parameter="candidates", value=[])

@@ -1,0 +1,54 @@
+"""What shapes an ingest besides the input paths: typed, with the defaults stated once (the CLI reads them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from ferlctl.errors import UsageError
+from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from ferlctl.scene import Scene
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """A numeric message field read as one joint: ``source`` path in the message, joint ``name``."""
+
+    source: str
+    name: str
+
+
+@dataclass(frozen=True)
+class IngestOptions:
+    """Everything that shapes an ingest besides the input paths (recorded in the provenance)."""
+
+    fmt: Format | None = None  # None: detected from the content
+    topic: str | None = None  # None: the only joint-like topic
+    joints: list[str] | None = None
+    fields: list[FieldSpec] | None = None
+    units: Units = Units.auto
+    time: TimeBasis = TimeBasis.log
+    annotations: str | None = None  # None: a */annotations String topic if present
+    segments: Path | None = None
+    trim: float = 1e-3  # rad; 0.01 eats real samples of the FERL data
+    kind: Kind = Kind.traces
+    order: Order | None = None  # None: as the annotations say, else increasing
+    scene: Scene | None = None
+    salvage: bool = False
+
+    def __post_init__(self) -> None:
+        # library users may pass the enums' string values; store the enums
+        for name, kind in (("fmt", Format), ("units", Units), ("time", TimeBasis), ("kind", Kind), ("order", Order)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                try:
+                    object.__setattr__(self, name, kind(value))
+                except ValueError:
+                    choices = ", ".join(kind)
+                    raise UsageError(f"choose one of {choices}", parameter=name, value=value) from None
+        if not self.trim >= 0:
+            raise UsageError("must be 0 or more", parameter="trim", value=self.trim)
