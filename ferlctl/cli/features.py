@@ -93,7 +93,6 @@ def learn_feature(
     from ferlctl.features.store import write_features
     from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    data = _states_data(states)
     if subspace_from is not None and subspace != "auto":
         raise UsageError("give either `subspace` or `subspace_from`")
     origin = subspace_from_file(subspace_from) if subspace_from is not None else None
@@ -112,6 +111,7 @@ def learn_feature(
         equivalence_weight=equivalence_weight,
     )
     threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    data = _states_data(states)
     with display.progress_bar("learning") as bar:
         learned = learn_features(data, options, bar)
     inputs = [states] + ([subspace_from] if subspace_from else [])
@@ -159,7 +159,6 @@ def select_subspace(
     from ferlctl.features.learn import select_subspace_document
     from ferlctl.runtime import set_threads, threads_for_ensemble
 
-    data = _states_data(states)
     options = LearnOptions(
         candidates=parse_candidates(candidates),
         traces=traces,
@@ -169,6 +168,7 @@ def select_subspace(
         selection_folds=selection_folds,
     )
     set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    data = _states_data(states)
     with display.progress_bar("selecting") as bar:
         document = select_subspace_document(data, options, provenance("select-subspace", [states], recorded), bar)
     write_json(output, document)

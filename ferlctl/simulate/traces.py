@@ -24,6 +24,8 @@ from ferlctl.seeding import rng as seeded_rng
 from ferlctl.vocabulary import Format, Order
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
 
@@ -165,7 +167,11 @@ def simulate_recording(
         provenance=record,
         objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
     )
-    writer = {Format.ros1: write_ros1, Format.ros2: write_rosbag2, Format.mcap: write_mcap}[fmt]
+    writers: dict[Format, Callable[[Path, Session], None]] = {
+        Format.ros1: write_ros1,
+        Format.ros2: write_rosbag2,
+        Format.mcap: write_mcap,
+    }
     with staged_path(output) as target:
-        writer(target, session)
+        writers[fmt](target, session)
     return SimulatedRecording(output, traces, order, fmt)

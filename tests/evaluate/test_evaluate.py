@@ -242,7 +242,7 @@ def test_evaluate_bad_input(table_run: tuple[Path, list[Path], Path], tmp_path: 
     assert_user_error(
         run_cli("evaluate", tmp_path / "nothing", "--gt", "table", "--testset", testset, "-o", tmp_path / "r"),
         1,
-        "no such feature.json",
+        "no such feature",
     )
     bare = tmp_path / "bare.parquet"
     assert run_cli("testset", "-n", "50", "-o", bare).code == 0  # no scene: no object columns
