@@ -1,0 +1,40 @@
+"""ferlctl learn-feature on small inputs: one trace, bad inputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from tests.conftest import assert_user_error, run_cli
+from tests.features.helpers import line_states, phi_at
+
+
+def test_a_single_trace_trains_and_selection_refuses_it(tmp_path: Path) -> None:
+    states = line_states(tmp_path, [np.linspace(0, 1, 15)], [(None, None)])
+    result = run_cli("learn-feature", states, "--subspace", "positions", "-o", tmp_path / "one")
+    assert result.code == 0, result.stderr
+    assert phi_at(tmp_path / "one", 0.9) > phi_at(tmp_path / "one", 0.1)
+    refused = run_cli("learn-feature", states, "-o", tmp_path / "auto")
+    assert_user_error(refused, 1, "needs at least two traces", "--subspace")
+    assert not (tmp_path / "auto").exists()
+
+
+def test_bad_inputs(tmp_path: Path) -> None:
+    states = line_states(tmp_path, [np.linspace(0, 1, 6), np.linspace(0, 1, 6)], [(None, None), (None, None)])
+    assert_user_error(run_cli("learn-feature", states, "--subspace", "elbows", "-o", tmp_path / "f"), 1, "elbows")
+    assert_user_error(run_cli("learn-feature", states, "--traces", "9", "-o", tmp_path / "f"), 2, "--traces 9")
+    table = pq.read_table(states)
+    bad = table.set_column(table.column_names.index("ee.x"), "ee.x", pa.array(np.r_[np.nan, np.zeros(11)]))
+    pq.write_table(bad.replace_schema_metadata(table.schema.metadata), tmp_path / "nan.parquet")
+    assert_user_error(run_cli("learn-feature", tmp_path / "nan.parquet", "-o", tmp_path / "f"), 1, "non-finite")
+    labelled = line_states(tmp_path, [np.linspace(0, 1, 6), np.linspace(0, 1, 6)], [(1.5, None), (None, None)])
+    assert_user_error(run_cli("learn-feature", labelled, "-o", tmp_path / "f"), 1, "outside [0, 1]")
+    short = line_states(tmp_path, [np.linspace(0, 1, 6), np.array([0.3])], [(None, None), (None, None)])
+    assert_user_error(run_cli("learn-feature", short, "-o", tmp_path / "f"), 1, "single state")
+    no_cols = table.drop_columns(["ee.y"]).replace_schema_metadata(table.schema.metadata)
+    pq.write_table(no_cols, tmp_path / "cols.parquet")
+    assert_user_error(run_cli("learn-feature", tmp_path / "cols.parquet", "-o", tmp_path / "f"), 1, "ee.y")
+    assert not (tmp_path / "f").exists()

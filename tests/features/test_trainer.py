@@ -1,0 +1,113 @@
+"""The stacked trainer: Eq. 3, hand-written gradients, Adam, determinism, label bonuses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ferlctl.features import TrainConfig
+from ferlctl.features.network import Architecture, forward_raw, init_member
+from ferlctl.features.trainer import (
+    MemberData,
+    epoch_batches,
+    ferl_loss,
+    stacked_gradients,
+    train_ensemble,
+)
+from ferlctl.features.tuples import build_tuples
+from tests.conftest import run_cli
+from tests.features.helpers import line_states, phi_at, specs_of
+
+
+def test_loss_is_equation_3() -> None:
+    """ferl_loss equals -sum y log P + (1-y) log(1-P) with P = e^phi / (e^phi + e^phi'), per tuple."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(9, 4))
+    tuples = build_tuples(specs_of([4, 5]), "decreasing", repeat=1, weight=1.0)
+    params = init_member(Architecture(4, 2, 8), 3, torch.float64)
+    phi = forward_raw(params, torch.as_tensor(x)).numpy()
+    p = np.exp(phi[tuples.a]) / (np.exp(phi[tuples.a]) + np.exp(phi[tuples.b]))
+    direct = -(tuples.y * np.log(p) + (1 - tuples.y) * np.log(1 - p)).sum() / len(tuples)
+    assert ferl_loss(x, params, tuples, np.arange(9)) == pytest.approx(direct, rel=1e-10)
+
+
+def test_hand_written_gradients_equal_autograd() -> None:
+    arch = Architecture(5, 3, 7)
+    gen = torch.Generator().manual_seed(1)
+    x = torch.randn(2, 8, 5, generator=gen, dtype=torch.float64)
+    y, w = torch.rand(2, 4, generator=gen, dtype=torch.float64), torch.rand(2, 4, generator=gen, dtype=torch.float64)
+    ba, bb = torch.rand(2, 4, generator=gen, dtype=torch.float64), torch.rand(2, 4, generator=gen, dtype=torch.float64)
+    members = [init_member(arch, e, torch.float64) for e in range(2)]
+    params = [torch.stack([m[i] for m in members]) for i in range(len(members[0]))]
+    grads = [torch.zeros_like(p) for p in params]
+    stacked_gradients(params, grads, x, y, w, ba, bb)
+    for e in range(2):
+        leaf = [p.clone().requires_grad_(True) for p in members[e]]
+        f = forward_raw(leaf, x[e])
+        delta = (f[:4] - ba[e]) - (f[4:] - bb[e])
+        (torch.nn.functional.binary_cross_entropy_with_logits(delta, y[e], weight=w[e], reduction="sum")).backward()
+        for got, want in zip(grads, leaf, strict=True):
+            assert torch.allclose(got[e], want.grad, atol=1e-12)
+
+
+def test_trainer_equals_torch_adam_with_autograd() -> None:
+    """Two epochs of the trainer = nn-free autograd + torch.optim.Adam on the same shuffled batches."""
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(12, 3)).astype(np.float32)
+    tuples = build_tuples(specs_of([5, 4, 3]), "increasing")
+    config = TrainConfig(layers=2, units=8, epochs=2, batch=7)
+    trained = train_ensemble(x, [MemberData(11, tuples, np.arange(12))], config)[0]
+    params = [p.clone().requires_grad_(True) for p in init_member(Architecture(3, 2, 8), 11)]
+    optimiser = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    shuffles = np.random.default_rng(11)
+    states = torch.as_tensor(x)
+    torch.set_flush_denormal(True)
+    try:
+        for _ in range(config.epochs):
+            batches = epoch_batches([MemberData(11, tuples, np.arange(12))], [shuffles], config.batch)
+            for idx, y, w, on in zip(
+                batches["idx"][0], batches["y"][0], batches["w"][0], batches["active"][0], strict=True
+            ):
+                assert on
+                f = forward_raw(params, states[idx])
+                delta = f[: config.batch] - f[config.batch :]
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(delta, y, weight=w, reduction="sum")
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+    finally:
+        torch.set_flush_denormal(False)
+    for got, want in zip(trained.params, params, strict=True):
+        assert torch.allclose(got, want.detach(), atol=2e-6)
+
+
+def test_same_seed_same_weights_and_ensemble_members_equal_solo_runs() -> None:
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(40, 6)).astype(np.float32)
+    big = build_tuples(specs_of([10, 10, 10, 10]), "increasing")
+    small = build_tuples(specs_of([10, 10]), "increasing")
+    config = TrainConfig(epochs=3, units=16)
+    solo = train_ensemble(x, [MemberData(5, small, np.arange(20))], config)[0]
+    again = train_ensemble(x, [MemberData(5, small, np.arange(20))], config)[0]
+    mixed = train_ensemble(x, [MemberData(1, big, np.arange(40)), MemberData(5, small, np.arange(20))], config)
+    for a, b, c in zip(solo.params, again.params, mixed[1].params, strict=True):
+        assert torch.equal(a, b)
+        assert torch.equal(a, c)
+    assert solo.losses == mixed[1].losses
+
+
+def test_end_labels_enter_as_bonus(tmp_path: Path) -> None:
+    """A trace that stops half-way and says so (end label 0.5) ends near 0.5, not at the others' 1."""
+    full = [np.linspace(0, 1, 12) + 0.01 * k for k in range(4)]
+    half = np.linspace(0.02, 0.5, 7)
+    out = {}
+    for name, label in (("plain", None), ("labelled", 0.5)):
+        states = line_states(tmp_path, [*full, half], [(None, None)] * 4 + [(None, label)])
+        result = run_cli("learn-feature", states, "--subspace", "positions", "--epochs", "60", "-o", tmp_path / name)
+        assert result.code == 0, result.stderr
+        out[name] = phi_at(tmp_path / name, 0.5)
+    assert out["labelled"] < out["plain"] - 0.15
+    assert abs(out["labelled"] - 0.5) < 0.2

@@ -1,0 +1,56 @@
+"""The simulated teacher: real recordings that ingest reads, deterministic per seed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from ferlctl.groundtruth import BUILTIN
+from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.kinematics.model import RobotModel
+from tests.conftest import run_cli
+from tests.evaluate.helpers import SCENE
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2", "mcap"])
+def test_simulated_teacher_writes_recordings_ingest_reads(tmp_path: Path, fmt: str) -> None:
+    out = tmp_path / ("sim.bag" if fmt == "ros1" else "sim" if fmt == "ros2" else "sim.mcap")
+    result = run_cli(
+        "simulate", "traces", "--gt", "laptop", "--scene", SCENE, "-n", "4", "--format", fmt, "--seed", "5", "-o", out
+    )
+    assert result.code == 0, result.stderr
+    traces = tmp_path / "t.parquet"
+    ingested = run_cli("ingest", out, "--scene", SCENE, "-o", traces)
+    assert ingested.code == 0, ingested.stderr
+    meta = json.loads(pq.read_table(traces).schema.metadata[b"ferlctl.dataset"])
+    assert meta["order"] == "decreasing"
+    assert meta["order_source"] == "annotations"
+    assert meta["trace_count"] == 4
+    states = tmp_path / "s.parquet"
+    assert run_cli("states", traces, "-o", states).code == 0
+    table = pq.read_table(states).to_pandas()
+    layout = RawStateBuilder(RobotModel.load(), ["human", "laptop"]).layout
+    for _, trace in table.groupby("trace"):
+        value = BUILTIN["laptop"](torch.tensor(trace[layout.columns].to_numpy()), layout).numpy()
+        assert value[0] > 0.7 * 0.3  # starts where the feature is high (bump height 0.3)
+        assert value[-1] < 0.05 * 0.3  # ends near 0
+        assert np.mean(np.diff(value) <= 1e-9) > 0.8  # mostly monotonic, with a few human slips
+
+
+def test_simulation_is_deterministic(tmp_path: Path) -> None:
+    for name in ("a.mcap", "b.mcap"):
+        assert (
+            run_cli("simulate", "traces", "--gt", "coffee", "-n", "3", "--seed", "2", "-o", tmp_path / name).code == 0
+        )
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+    from mcap.reader import make_reader
+
+    with (tmp_path / "a.mcap").open("rb") as handle:
+        (record,) = [m for m in make_reader(handle).iter_metadata() if m.name == "ferlctl"]
+    assert record.metadata["ground_truth"] == "coffee"
+    assert record.metadata["seed"] == "2"
