@@ -1,0 +1,423 @@
+"""The authors' TrajOpt problem in torch, batched over start-goal pairs, and a trajectory scorer.
+
+Problem (``trajopt_planner.py`` of andreea7b/FERL): 5 knots in joint space, start and goal fixed, the 3
+inner knots x 7 joints free; cost = 0.22 * sum_t ||q_t - q_{t-1}||^2 (TrajOpt's ``joint_vel``) +
+sum over segments of (sum_k theta_k * mean of phi_k / range_k at the 4 points (1+s)/4 along the segment)
+* ||q_t - q_{t-1}||. The table (end effector not below z = -0.1016 m) is a smooth penalty:
+``penalty * sum max(0, limit + margin - z)^2`` at every upsampled waypoint, so the margin absorbs the
+small violation a quadratic penalty leaves and the limit holds where the robot is sent. The result is
+upsampled to 41 waypoints (T = 20 s, dt = 0.5 s) by linear interpolation in joint space between
+knots at uniform times, as the authors' ``Trajectory.upsample`` does.
+
+Solver: L-BFGS batched over problems, each with its own history, step size and backtracking (Armijo)
+line search, so independent problems never couple; converged problems leave the batch. Optional
+random restarts perturb the inner knots of the straight line; the best per pair is kept.
+
+Joint angles are in ferlctl's convention, the one the arm's driver records and ferlctl's kinematics
+reproduces frames from; the authors' OpenRAVE model needs pi added to joint 3 (``waypt[2] += pi``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from ferlctl.errors import KinematicsError, UsageError
+from ferlctl.kinematics.layout import RawStateBuilder
+from ferlctl.kinematics.model import RobotModel
+from ferlctl.reward.terms import build_cost
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ferlctl.reward.terms import Reward
+    from ferlctl.scene import Objects
+
+TABLE_LIMIT = -0.1016
+JOINT_CONVENTION = "ferlctl (as recorded by the JACO2 driver; the authors' OpenRAVE model adds pi to joint 3)"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The optimisation problem's shape and constants (defaults: the authors')."""
+
+    knots: int = 5
+    interpolation: int = 4
+    efficiency: float = 0.22
+    horizon: float = 20.0
+    timestep: float = 0.5
+    table_limit: float | None = TABLE_LIMIT
+    table_margin: float = 0.002
+    penalty: float = 1e4
+
+    def __post_init__(self) -> None:
+        if self.knots < 2 or self.interpolation < 1:
+            msg = f"knots {self.knots} and interpolation {self.interpolation}: need at least 2 knots and 1 point"
+            raise UsageError(msg)
+        if not (self.horizon > 0 and 0 < self.timestep <= self.horizon):
+            msg = f"horizon {self.horizon} s and timestep {self.timestep} s: need 0 < timestep <= horizon"
+            raise UsageError(msg)
+        if self.waypoints < self.knots:
+            msg = f"timestep {self.timestep} s gives {self.waypoints} waypoints, fewer than the {self.knots} knots"
+            raise UsageError(msg)
+        if self.penalty < 0 or self.table_margin < 0:
+            msg = f"penalty {self.penalty} and table_margin {self.table_margin} must not be negative"
+            raise UsageError(msg)
+
+    @property
+    def waypoints(self) -> int:
+        """Upsampled waypoints: int(T / dt) + 1, as the authors' ``replan``."""
+        return int(self.horizon / self.timestep) + 1
+
+    def times(self) -> np.ndarray:
+        """Times (s) of the upsampled waypoints; the last is clamped to the horizon."""
+        return np.minimum(np.arange(self.waypoints) * (self.horizon / (self.waypoints - 1)), self.horizon)
+
+    def upsample_matrix(self) -> np.ndarray:
+        """(N, K) weights: waypoint i = sum_k W[i, k] knot_k, linear between knots at uniform times."""
+        span = self.horizon / (self.knots - 1)
+        position = self.times() / span
+        segment = np.minimum(np.floor(position).astype(int), self.knots - 2)
+        fraction = position - segment
+        matrix = np.zeros((self.waypoints, self.knots))
+        rows = np.arange(self.waypoints)
+        matrix[rows, segment] = 1.0 - fraction
+        matrix[rows, segment + 1] += fraction
+        return matrix
+
+    def feature_matrix(self) -> np.ndarray:
+        """((K-1) * S, K) weights of the points (1+s)/S along each segment where features are averaged."""
+        fractions = (1.0 + np.arange(self.interpolation)) / self.interpolation
+        matrix = np.zeros(((self.knots - 1) * self.interpolation, self.knots))
+        for segment in range(self.knots - 1):  # K-1 = 4 rows blocks, built once
+            rows = slice(segment * self.interpolation, (segment + 1) * self.interpolation)
+            matrix[rows, segment] = 1.0 - fractions
+            matrix[rows, segment + 1] = fractions
+        return matrix
+
+
+@dataclass(frozen=True)
+class Solver:
+    """How to solve: L-BFGS iterations, history, step cap, stopping tolerances, restarts."""
+
+    iterations: int = 50
+    history: int = 10
+    max_step: float = 0.5
+    first_step: float = 0.1
+    line_search: int = 12
+    ftol: float = 1e-9
+    gtol: float = 1e-6
+    restarts: int = 0
+    restart_scale: float = 0.5
+    seed: int = 0
+    chunk: int = 4096
+    stages: tuple[float, ...] = (1.0,)
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0 or self.history < 1 or self.line_search < 1 or self.restarts < 0 or self.chunk < 1:
+            msg = (
+                f"iterations {self.iterations}, history {self.history}, line_search {self.line_search}, "
+                f"restarts {self.restarts}, chunk {self.chunk}: out of range"
+            )
+            raise UsageError(msg)
+        if not (self.max_step > 0 and self.first_step > 0 and self.restart_scale >= 0):
+            msg = "max_step and first_step must be positive, restart_scale not negative"
+            raise UsageError(msg)
+
+
+@dataclass
+class PlanResult:
+    """Plans of B pairs: knots, upsampled waypoints, objective parts, and what the solver did."""
+
+    knots: np.ndarray  # (B, K, J) rad
+    waypoints: np.ndarray  # (B, N, J) rad
+    times: np.ndarray  # (N,) s
+    objective: np.ndarray  # (B,) the authors' cost of the plan, without the table penalty
+    penalty: np.ndarray  # (B,) table penalty of the plan
+    straight_objective: np.ndarray  # (B,) cost of the straight joint-space line
+    straight_penalty: np.ndarray  # (B,)
+    violation: np.ndarray  # (B,) max metres the EE is below the table limit over the waypoints (0: holds)
+    iterations: np.ndarray  # (B,) L-BFGS iterations of the kept run
+    evaluations: np.ndarray  # (B,) objective evaluations of the kept run
+    restart: np.ndarray  # (B,) the kept run: 0 the straight line, r > 0 the r-th random restart
+
+
+@dataclass
+class Scores:
+    """Per-term costs theta_k * sum_t phi_k(q_t) / range_k of B trajectories, and their total."""
+
+    names: list[str]
+    costs: np.ndarray  # (B, K)
+    total: np.ndarray  # (B,)
+
+
+def straight_line(starts: torch.Tensor, goals: torch.Tensor, count: int) -> torch.Tensor:
+    """(B, count, J) configurations evenly spaced on the joint-space segment from start to goal."""
+    fractions = torch.linspace(0.0, 1.0, count, dtype=starts.dtype).reshape(1, count, 1)
+    return starts.unsqueeze(1) + fractions * (goals - starts).unsqueeze(1)
+
+
+class Planner:
+    """A reward and a scene made into the batched trajectory problem, its solver and its scorer."""
+
+    def __init__(
+        self,
+        reward: Reward,
+        objects: Objects,
+        *,
+        model: RobotModel | None = None,
+        problem: Problem | None = None,
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        self.problem = problem or Problem()
+        self.model = model or RobotModel.load(None, None)
+        self.builder = RawStateBuilder(self.model, list(objects))
+        self.layout = self.builder.layout
+        self.dtype = dtype
+        self.cost = build_cost(reward, self.layout, dtype=dtype)
+        self.term_names = [t.name for t in reward.terms]
+        computed = self.cost.state_names + self.cost.path_names
+        self._score_order = [computed.index(name) for name in self.term_names]
+        self.objects = (
+            torch.tensor([objects[n] for n in objects], dtype=dtype).reshape(len(objects), 3) if objects else None
+        )
+        self.joints = len(self.model.joint_names)
+        self.z_column = self.layout.columns.index(f"{self.model.ee_frame}.z")
+        upsample = torch.tensor(self.problem.upsample_matrix(), dtype=torch.float64)
+        feature = torch.tensor(self.problem.feature_matrix(), dtype=torch.float64)
+        # One FK pass over the distinct points of both sets (they share the knots and the halves).
+        mix, inverse = torch.unique(torch.cat([feature, upsample]).round(decimals=12), dim=0, return_inverse=True)
+        self.mix = mix.to(dtype)
+        self.feature_rows = inverse[: len(feature)]
+        self.waypoint_rows = inverse[len(feature) :]
+        self.upsample = upsample.to(dtype)
+        self.efficiency = float(self.problem.efficiency) + float(self.cost.path_weights.sum())
+
+    # ---- the problem ---- #
+
+    def objective(self, knots: torch.Tensor, penalty: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
+        ``penalty`` overrides the problem's penalty weight (the solver's continuation stages)."""
+        weight = self.problem.penalty if penalty is None else penalty
+        p, k, j = knots.shape
+        segment = knots[:, 1:] - knots[:, :-1]
+        squared = (segment * segment).sum(-1)
+        cost = self.efficiency * squared.sum(1)
+        points = torch.einsum("mk,pkj->pmj", self.mix, knots)
+        states = self.builder(points.reshape(-1, j), self.objects).reshape(p, len(self.mix), -1)
+        if self.cost.state_names:
+            feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
+            per_point = self.cost(feature_states).reshape(p, k - 1, self.problem.interpolation)
+            cost = cost + (per_point.mean(2) * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
+        penalty = cost.new_zeros(p)
+        if self.problem.table_limit is not None and weight > 0:
+            z = states[:, self.waypoint_rows, self.z_column]
+            below = torch.clamp(self.problem.table_limit + self.problem.table_margin - z, min=0.0)
+            penalty = weight * (below * below).sum(1)
+        return cost, penalty
+
+    def knots_of(self, starts: torch.Tensor, goals: torch.Tensor, inner: torch.Tensor) -> torch.Tensor:
+        """(P, K, J) knots from fixed ends (P, J) and the free inner knots flattened (P, (K-2) * J)."""
+        return torch.cat([starts.unsqueeze(1), inner.reshape(len(starts), -1, self.joints), goals.unsqueeze(1)], 1)
+
+    def score(self, waypoints: np.ndarray, chunk: int = 1024) -> Scores:
+        """Per-term costs of (B, N, J) trajectories as the authors' ``featurize`` sums them: state features
+        at waypoints 1..N-1 (the start is skipped), efficiency on consecutive waypoints; in reward order."""
+        w = torch.as_tensor(np.asarray(waypoints, dtype=np.float64), dtype=self.dtype)
+        if w.ndim != 3 or w.shape[2] != self.joints or w.shape[1] < 2:
+            msg = f"trajectories: expected shape (B, N >= 2, {self.joints}), got {tuple(w.shape)}"
+            raise KinematicsError(msg)
+        parts = []
+        with torch.no_grad():
+            for part in torch.split(w, chunk):
+                b, n, j = part.shape
+                states = self.builder(part[:, 1:].reshape(-1, j), self.objects)
+                state = self.cost.features(states).reshape(b, n - 1, -1).sum(1) * self.cost.state_weights
+                steps = part[:, 1:] - part[:, :-1]
+                path = (steps * steps).sum((1, 2)).unsqueeze(1) * self.cost.path_weights
+                parts.append(torch.cat([state, path], 1))
+        costs = torch.cat(parts).to(torch.float64).numpy()[:, self._score_order]
+        return Scores(list(self.term_names), costs, costs.sum(1))
+
+    # ---- solving ---- #
+
+    def plan(self, starts: np.ndarray, goals: np.ndarray, solver: Solver | None = None) -> PlanResult:
+        """Plan every (start, goal) pair (rad, ferlctl convention): straight-line start plus restarts."""
+        solver = solver or Solver()
+        start, goal = self._check(starts, "starts"), self._check(goals, "goals")
+        if len(start) != len(goal):
+            msg = f"starts ({len(start)}) and goals ({len(goal)}) differ in number"
+            raise KinematicsError(msg)
+        runs = solver.restarts + 1
+        pairs, inner_count = len(start), self.problem.knots - 2
+        straight = straight_line(start, goal, self.problem.knots)
+        initial = straight[:, 1:-1].unsqueeze(1).expand(pairs, runs, inner_count, self.joints).clone()
+        if solver.restarts:
+            noise = np.random.default_rng(solver.seed).normal(
+                0.0, solver.restart_scale, (pairs, solver.restarts, inner_count, self.joints)
+            )
+            initial[:, 1:] += torch.as_tensor(noise, dtype=self.dtype)
+        flat_start = start.repeat_interleave(runs, 0)
+        flat_goal = goal.repeat_interleave(runs, 0)
+        inner = initial.reshape(pairs * runs, -1)
+        parts = [
+            self._solve(flat_start[i : i + solver.chunk], flat_goal[i : i + solver.chunk], inner[i : i + solver.chunk], solver)
+            for i in range(0, len(inner), solver.chunk)
+        ]
+        x, total, iterations, evaluations = (torch.cat([part[n] for part in parts]) for n in range(4))
+        best = total.reshape(pairs, runs).argmin(1)
+        chosen = torch.arange(pairs) * runs + best
+        knots = self.knots_of(start, goal, x[chosen])
+        with torch.no_grad():
+            cost, penalty = self.objective(knots)
+            straight_cost, straight_penalty = self.objective(straight)
+            waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
+            violation = self._violation(waypoints)
+        return PlanResult(
+            knots.detach().numpy().astype(np.float64),
+            waypoints.numpy().astype(np.float64),
+            self.problem.times(),
+            cost.numpy().astype(np.float64),
+            penalty.numpy().astype(np.float64),
+            straight_cost.numpy().astype(np.float64),
+            straight_penalty.numpy().astype(np.float64),
+            violation,
+            iterations[chosen].numpy(),
+            evaluations[chosen].numpy(),
+            best.numpy(),
+        )
+
+    def _check(self, q: np.ndarray, name: str) -> torch.Tensor:
+        array = np.asarray(q, dtype=np.float64)
+        if array.ndim != 2 or array.shape[1] != self.joints or len(array) == 0:
+            msg = f"{name}: expected joint angles of shape (B, {self.joints}), got {array.shape}"
+            raise KinematicsError(msg)
+        if not np.isfinite(array).all():
+            msg = f"{name}: row {int(np.argwhere(~np.isfinite(array))[0][0])} holds a non-finite joint angle"
+            raise KinematicsError(msg)
+        return torch.as_tensor(array, dtype=self.dtype)
+
+    def _violation(self, waypoints: torch.Tensor) -> np.ndarray:
+        """Max metres below the table limit over the waypoints, per trajectory, from float64 kinematics."""
+        if self.problem.table_limit is None:
+            return np.zeros(len(waypoints))
+        b, n, j = waypoints.shape
+        _, positions = self.model.frames(waypoints.reshape(-1, j).to(torch.float64), [self.model.ee_frame])
+        z = positions[:, 0, 2].reshape(b, n)
+        return torch.clamp(self.problem.table_limit - z, min=0.0).amax(1).numpy()
+
+    def _solve(
+        self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        stages = solver.stages if self.problem.table_limit is not None else (1.0,)
+        x = inner
+        iterations = torch.zeros(len(inner), dtype=torch.long)
+        evaluations = torch.zeros(len(inner), dtype=torch.long)
+        for index, scale in enumerate(stages):
+            weight = self.problem.penalty * scale
+
+            def fun(x: torch.Tensor, rows: torch.Tensor, weight: float = weight) -> tuple[torch.Tensor, torch.Tensor]:
+                x = x.detach().requires_grad_(True)
+                with torch.enable_grad():
+                    cost, penalty = self.objective(self.knots_of(start[rows], goal[rows], x), weight)
+                    total = cost + penalty
+                    (grad,) = torch.autograd.grad(total.sum(), x)
+                return total.detach(), grad
+
+            budget = solver.iterations * (index + 1) // len(stages) - solver.iterations * index // len(stages)
+            x, f, its, evs = batched_lbfgs(fun, x, solver, budget)
+            iterations += its
+            evaluations += evs
+        return x, f, iterations, evaluations
+
+
+def batched_lbfgs(
+    fun: Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]],
+    x0: torch.Tensor,
+    solver: Solver,
+    iterations_budget: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Minimise P independent problems at once; ``fun(x, rows)`` gives values (R,) and gradients (R, n)
+    of problems ``rows``. Each problem has its own history, step size and backtracking line search;
+    problems that converge (or cannot descend) leave the batch. Returns x, f, iterations, evaluations."""
+    problems, n = x0.shape
+    m = solver.history
+    eps = torch.finfo(x0.dtype).eps
+    ftol = max(solver.ftol, 10 * eps)
+    everyone = torch.arange(problems)
+    x = x0.clone()
+    f, g = fun(x, everyone)
+    s_hist = x.new_zeros(problems, m, n)
+    y_hist = x.new_zeros(problems, m, n)
+    rho = x.new_zeros(problems, m)
+    iterations = torch.zeros(problems, dtype=torch.long)
+    evaluations = torch.ones(problems, dtype=torch.long)
+    active = g.abs().amax(1) > solver.gtol
+    for _ in range(iterations_budget):
+        rows = torch.nonzero(active).flatten()
+        if len(rows) == 0:
+            break
+        direction = _two_loop(g[rows], s_hist[rows], y_hist[rows], rho[rows])
+        slope = (g[rows] * direction).sum(1)
+        uphill = slope >= 0
+        direction[uphill] = -g[rows][uphill]
+        slope = torch.where(uphill, -(g[rows] * g[rows]).sum(1), slope)
+        fresh = rho[rows, -1] == 0  # no curvature pair yet: a short first step
+        size = direction.abs().amax(1).clamp(min=eps)
+        alpha = torch.minimum(torch.ones_like(size), torch.where(fresh, solver.first_step, solver.max_step) / size)
+        f_new, g_new, x_new = f[rows].clone(), g[rows].clone(), x[rows].clone()
+        accepted = torch.zeros(len(rows), dtype=torch.bool)
+        pending = torch.arange(len(rows))
+        for _ in range(solver.line_search):
+            trial_x = x[rows[pending]] + alpha[pending, None] * direction[pending]
+            trial_f, trial_g = fun(trial_x, rows[pending])
+            evaluations[rows[pending]] += 1
+            base = f[rows[pending]]
+            ok = torch.isfinite(trial_f) & (trial_f <= base + 1e-4 * alpha[pending] * slope[pending])
+            done = pending[ok]
+            f_new[done], g_new[done], x_new[done] = trial_f[ok], trial_g[ok], trial_x[ok]
+            accepted[done] = True
+            pending, a, tf, sl, fb = pending[~ok], alpha[pending[~ok]], trial_f[~ok], slope[pending[~ok]], base[~ok]
+            if len(pending) == 0:
+                break
+            # Minimiser of the quadratic through f(0), f'(0) and f(alpha), kept within [0.1, 0.5] alpha.
+            curvature = 2.0 * (tf - fb - sl * a)
+            quadratic = torch.where(torch.isfinite(tf) & (curvature > 0), -sl * a * a / curvature, 0.5 * a)
+            alpha[pending] = torch.minimum(torch.maximum(quadratic, 0.1 * a), 0.5 * a)
+        good = rows[accepted]
+        step = x_new[accepted] - x[good]
+        change = g_new[accepted] - g[good]
+        decrease = f[good] - f_new[accepted]
+        x[good], f[good], g[good] = x_new[accepted], f_new[accepted], g_new[accepted]
+        iterations[good] += 1
+        curvature_ok = (step * change).sum(1) > eps * torch.linalg.vector_norm(step, dim=1) * torch.linalg.vector_norm(
+            change, dim=1
+        )
+        update = good[curvature_ok]
+        s_hist[update] = torch.cat([s_hist[update, 1:], step[curvature_ok].unsqueeze(1)], 1)
+        y_hist[update] = torch.cat([y_hist[update, 1:], change[curvature_ok].unsqueeze(1)], 1)
+        rho[update] = torch.cat([rho[update, 1:], 1.0 / (step * change).sum(1)[curvature_ok].unsqueeze(1)], 1)
+        converged = (decrease <= ftol * (1.0 + f[good].abs())) | (g[good].abs().amax(1) <= solver.gtol)
+        active[good[converged]] = False
+        active[rows[~accepted]] = False  # no descent along the direction: a (local) minimum at this precision
+    return x, f, iterations, evaluations
+
+
+def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
+    """-H g for each problem from its own history (newest last; empty slots have rho = 0)."""
+    q = g.clone()
+    alphas = []
+    for i in range(s.shape[1] - 1, -1, -1):
+        a = rho[:, i] * (s[:, i] * q).sum(1)
+        q = q - a.unsqueeze(1) * y[:, i]
+        alphas.append(a)
+    yy = (y[:, -1] * y[:, -1]).sum(1)
+    gamma = torch.where(rho[:, -1] > 0, (s[:, -1] * y[:, -1]).sum(1) / yy.clamp(min=torch.finfo(g.dtype).tiny), 1.0)
+    r = gamma.unsqueeze(1) * q
+    for i, a in zip(range(s.shape[1]), reversed(alphas), strict=True):
+        b = rho[:, i] * (y[:, i] * r).sum(1)
+        r = r + (a - b).unsqueeze(1) * s[:, i]
+    return -r
