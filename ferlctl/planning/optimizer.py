@@ -4,13 +4,15 @@ Problem (``trajopt_planner.py`` of andreea7b/FERL): 5 knots in joint space, star
 inner knots x 7 joints free; cost = 0.22 * sum_t ||q_t - q_{t-1}||^2 (TrajOpt's ``joint_vel``) +
 sum over segments of (sum_k theta_k * mean of phi_k / range_k at the 4 points (1+s)/4 along the segment)
 * ||q_t - q_{t-1}||. The table (end effector not below z = -0.1016 m) is a smooth penalty:
-``penalty * sum max(0, limit + margin - z)^2`` at every upsampled waypoint, so the margin absorbs the
+``penalty * sum max(0, limit + margin - z)^2`` at every upsampled waypoint (margin 5 mm), so the margin absorbs the
 small violation a quadratic penalty leaves and the limit holds where the robot is sent. The result is
 upsampled to 41 waypoints (T = 20 s, dt = 0.5 s) by linear interpolation in joint space between
 knots at uniform times, as the authors' ``Trajectory.upsample`` does.
 
-Solver: L-BFGS batched over problems, each with its own history, step size and backtracking (Armijo)
-line search, so independent problems never couple; converged problems leave the batch. Optional
+Solver (:func:`batched_structured_bfgs`): a quasi-Newton trust-region method batched over problems.
+The efficiency term's Hessian is exact and the table penalty's is Gauss-Newton; a damped BFGS matrix
+per problem learns the rest. Each problem has its own damping (trust region), so independent problems
+never couple, and takes one evaluation per iteration; converged problems leave the batch. Optional
 random restarts perturb the inner knots of the straight line; the best per pair is kept.
 
 Joint angles are in ferlctl's convention, the one the arm's driver records and ferlctl's kinematics
@@ -50,7 +52,7 @@ class Problem:
     horizon: float = 20.0
     timestep: float = 0.5
     table_limit: float | None = TABLE_LIMIT
-    table_margin: float = 0.002
+    table_margin: float = 0.005
     penalty: float = 1e4
 
     def __post_init__(self) -> None:
@@ -74,7 +76,8 @@ class Problem:
 
     def times(self) -> np.ndarray:
         """Times (s) of the upsampled waypoints; the last is clamped to the horizon."""
-        return np.minimum(np.arange(self.waypoints) * (self.horizon / (self.waypoints - 1)), self.horizon)
+        times: np.ndarray = np.minimum(np.arange(self.waypoints) * (self.horizon / (self.waypoints - 1)), self.horizon)
+        return times
 
     def upsample_matrix(self) -> np.ndarray:
         """(N, K) weights: waypoint i = sum_k W[i, k] knot_k, linear between knots at uniform times."""
@@ -101,27 +104,22 @@ class Problem:
 
 @dataclass(frozen=True)
 class Solver:
-    """How to solve: L-BFGS iterations, history, step cap, stopping tolerances, restarts."""
+    """How to solve: iterations (one evaluation each), step cap and first step (rad), stopping tolerances,
+    random restarts (normal noise of ``restart_scale`` rad on the inner knots), problems per batch."""
 
     iterations: int = 50
-    history: int = 10
-    max_step: float = 0.5
+    max_step: float = 1.0
     first_step: float = 0.1
-    line_search: int = 12
     ftol: float = 1e-9
     gtol: float = 1e-6
     restarts: int = 0
-    restart_scale: float = 0.5
+    restart_scale: float = 1.0
     seed: int = 0
     chunk: int = 4096
-    stages: tuple[float, ...] = (1.0,)
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.history < 1 or self.line_search < 1 or self.restarts < 0 or self.chunk < 1:
-            msg = (
-                f"iterations {self.iterations}, history {self.history}, line_search {self.line_search}, "
-                f"restarts {self.restarts}, chunk {self.chunk}: out of range"
-            )
+        if self.iterations < 0 or self.restarts < 0 or self.chunk < 1:
+            msg = f"iterations {self.iterations}, restarts {self.restarts}, chunk {self.chunk}: out of range"
             raise UsageError(msg)
         if not (self.max_step > 0 and self.first_step > 0 and self.restart_scale >= 0):
             msg = "max_step and first_step must be positive, restart_scale not negative"
@@ -140,8 +138,7 @@ class PlanResult:
     straight_objective: np.ndarray  # (B,) cost of the straight joint-space line
     straight_penalty: np.ndarray  # (B,)
     violation: np.ndarray  # (B,) max metres the EE is below the table limit over the waypoints (0: holds)
-    iterations: np.ndarray  # (B,) L-BFGS iterations of the kept run
-    evaluations: np.ndarray  # (B,) objective evaluations of the kept run
+    iterations: np.ndarray  # (B,) iterations of the kept run (one objective evaluation each, plus one)
     restart: np.ndarray  # (B,) the kept run: 0 the straight line, r > 0 the r-th random restart
 
 
@@ -198,10 +195,15 @@ class Planner:
 
     # ---- the problem ---- #
 
-    def objective(self, knots: torch.Tensor, penalty: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
-        ``penalty`` overrides the problem's penalty weight (the solver's continuation stages)."""
-        weight = self.problem.penalty if penalty is None else penalty
+    def objective(self, knots: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots."""
+        cost, penalty, _, _ = self._parts(knots, self.problem.penalty)
+        return cost, penalty
+
+    def _parts(
+        self, knots: torch.Tensor, weight: float
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
         p, k, j = knots.shape
         segment = knots[:, 1:] - knots[:, :-1]
         squared = (segment * segment).sum(-1)
@@ -212,12 +214,13 @@ class Planner:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
             per_point = self.cost(feature_states).reshape(p, k - 1, self.problem.interpolation)
             cost = cost + (per_point.mean(2) * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
+        below = cost.new_zeros(p, 0)
         penalty = cost.new_zeros(p)
         if self.problem.table_limit is not None and weight > 0:
             z = states[:, self.waypoint_rows, self.z_column]
             below = torch.clamp(self.problem.table_limit + self.problem.table_margin - z, min=0.0)
             penalty = weight * (below * below).sum(1)
-        return cost, penalty
+        return cost, penalty, points, below
 
     def knots_of(self, starts: torch.Tensor, goals: torch.Tensor, inner: torch.Tensor) -> torch.Tensor:
         """(P, K, J) knots from fixed ends (P, J) and the free inner knots flattened (P, (K-2) * J)."""
@@ -264,10 +267,12 @@ class Planner:
         flat_goal = goal.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
         parts = [
-            self._solve(flat_start[i : i + solver.chunk], flat_goal[i : i + solver.chunk], inner[i : i + solver.chunk], solver)
+            self._solve(
+                flat_start[i : i + solver.chunk], flat_goal[i : i + solver.chunk], inner[i : i + solver.chunk], solver
+            )
             for i in range(0, len(inner), solver.chunk)
         ]
-        x, total, iterations, evaluations = (torch.cat([part[n] for part in parts]) for n in range(4))
+        x, total, iterations = (torch.cat([part[n] for part in parts]) for n in range(3))
         best = total.reshape(pairs, runs).argmin(1)
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
@@ -286,7 +291,6 @@ class Planner:
             straight_penalty.numpy().astype(np.float64),
             violation,
             iterations[chosen].numpy(),
-            evaluations[chosen].numpy(),
             best.numpy(),
         )
 
@@ -311,113 +315,109 @@ class Planner:
 
     def _solve(
         self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        stages = solver.stages if self.problem.table_limit is not None else (1.0,)
-        x = inner
-        iterations = torch.zeros(len(inner), dtype=torch.long)
-        evaluations = torch.zeros(len(inner), dtype=torch.long)
-        for index, scale in enumerate(stages):
-            weight = self.problem.penalty * scale
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        weight = self.problem.penalty
+        free = self.problem.knots - 2
+        laplacian = 2.0 * torch.eye(free) - torch.diag(torch.ones(free - 1), 1) - torch.diag(torch.ones(free - 1), -1)
+        efficiency = (2.0 * self.efficiency * torch.kron(laplacian, torch.eye(self.joints))).to(self.dtype)
+        inner_weights = self.upsample[:, 1:-1]
 
-            def fun(x: torch.Tensor, rows: torch.Tensor, weight: float = weight) -> tuple[torch.Tensor, torch.Tensor]:
-                x = x.detach().requires_grad_(True)
-                with torch.enable_grad():
-                    cost, penalty = self.objective(self.knots_of(start[rows], goal[rows], x), weight)
-                    total = cost + penalty
-                    (grad,) = torch.autograd.grad(total.sum(), x)
-                return total.detach(), grad
+        def fun(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            x = x.detach().to(self.dtype).requires_grad_(True)
+            with torch.enable_grad():
+                cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight)
+                total = cost + penalty
+                (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
+                known = efficiency.expand(len(rows), -1, -1)
+                if below.numel() and bool((below > 0).any()):
+                    (dz,) = torch.autograd.grad(below.sum(), points)
+                    rows_j = torch.einsum("nk,pnj->pnkj", inner_weights, dz[:, self.waypoint_rows]).flatten(2)
+                    known = known + 2.0 * weight * rows_j.transpose(1, 2) @ rows_j
+            return total.detach().double(), grad.double(), known.double()
 
-            budget = solver.iterations * (index + 1) // len(stages) - solver.iterations * index // len(stages)
-            x, f, its, evs = batched_lbfgs(fun, x, solver, budget)
-            iterations += its
-            evaluations += evs
-        return x, f, iterations, evaluations
+        x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver)
+        return x.to(self.dtype), f, iterations
 
 
-def batched_lbfgs(
-    fun: Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]],
+def batched_structured_bfgs(
+    fun: Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
     x0: torch.Tensor,
     solver: Solver,
-    iterations_budget: int,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Minimise P independent problems at once; ``fun(x, rows)`` gives values (R,) and gradients (R, n)
-    of problems ``rows``. Each problem has its own history, step size and backtracking line search;
-    problems that converge (or cannot descend) leave the batch. Returns x, f, iterations, evaluations."""
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Minimise P independent problems at once, one evaluation per iteration.
+
+    ``fun(x, rows)`` gives values (R,), gradients (R, n) and the known part of the Hessian (R, n, n)
+    (exact efficiency term, Gauss-Newton table penalty); a damped BFGS matrix per problem learns the
+    rest from secants with the known part removed. Each problem takes the Levenberg-Marquardt step
+    (B + known + lambda I) d = -g with its own lambda, kept if the decrease is a fair share of the
+    model's prediction; lambda shrinks after good steps and grows after bad ones (a trust region,
+    like TrajOpt's). Converged problems leave the batch. Returns x, f and iterations per problem.
+    """
     problems, n = x0.shape
-    m = solver.history
     eps = torch.finfo(x0.dtype).eps
     ftol = max(solver.ftol, 10 * eps)
-    everyone = torch.arange(problems)
+    eye = torch.eye(n, dtype=x0.dtype)
     x = x0.clone()
-    f, g = fun(x, everyone)
-    s_hist = x.new_zeros(problems, m, n)
-    y_hist = x.new_zeros(problems, m, n)
-    rho = x.new_zeros(problems, m)
+    f, g, known = fun(x, torch.arange(problems))
+    learned = x.new_zeros(problems, n, n)
+    started = torch.zeros(problems, dtype=torch.bool)
+    damping = (g.abs().amax(1) / solver.first_step).clamp(min=1e-8)  # first step about first_step rad
     iterations = torch.zeros(problems, dtype=torch.long)
-    evaluations = torch.ones(problems, dtype=torch.long)
     active = g.abs().amax(1) > solver.gtol
-    for _ in range(iterations_budget):
+    for _ in range(solver.iterations):
         rows = torch.nonzero(active).flatten()
         if len(rows) == 0:
             break
-        direction = _two_loop(g[rows], s_hist[rows], y_hist[rows], rho[rows])
-        slope = (g[rows] * direction).sum(1)
-        uphill = slope >= 0
-        direction[uphill] = -g[rows][uphill]
-        slope = torch.where(uphill, -(g[rows] * g[rows]).sum(1), slope)
-        fresh = rho[rows, -1] == 0  # no curvature pair yet: a short first step
-        size = direction.abs().amax(1).clamp(min=eps)
-        alpha = torch.minimum(torch.ones_like(size), torch.where(fresh, solver.first_step, solver.max_step) / size)
-        f_new, g_new, x_new = f[rows].clone(), g[rows].clone(), x[rows].clone()
-        accepted = torch.zeros(len(rows), dtype=torch.bool)
-        pending = torch.arange(len(rows))
-        for _ in range(solver.line_search):
-            trial_x = x[rows[pending]] + alpha[pending, None] * direction[pending]
-            trial_f, trial_g = fun(trial_x, rows[pending])
-            evaluations[rows[pending]] += 1
-            base = f[rows[pending]]
-            ok = torch.isfinite(trial_f) & (trial_f <= base + 1e-4 * alpha[pending] * slope[pending])
-            done = pending[ok]
-            f_new[done], g_new[done], x_new[done] = trial_f[ok], trial_g[ok], trial_x[ok]
-            accepted[done] = True
-            pending, a, tf, sl, fb = pending[~ok], alpha[pending[~ok]], trial_f[~ok], slope[pending[~ok]], base[~ok]
-            if len(pending) == 0:
-                break
-            # Minimiser of the quadratic through f(0), f'(0) and f(alpha), kept within [0.1, 0.5] alpha.
-            curvature = 2.0 * (tf - fb - sl * a)
-            quadratic = torch.where(torch.isfinite(tf) & (curvature > 0), -sl * a * a / curvature, 0.5 * a)
-            alpha[pending] = torch.minimum(torch.maximum(quadratic, 0.1 * a), 0.5 * a)
-        good = rows[accepted]
-        step = x_new[accepted] - x[good]
-        change = g_new[accepted] - g[good]
-        decrease = f[good] - f_new[accepted]
-        x[good], f[good], g[good] = x_new[accepted], f_new[accepted], g_new[accepted]
-        iterations[good] += 1
-        curvature_ok = (step * change).sum(1) > eps * torch.linalg.vector_norm(step, dim=1) * torch.linalg.vector_norm(
-            change, dim=1
+        hessian = learned[rows] + known[rows]
+        factor, info = torch.linalg.cholesky_ex(hessian + damping[rows, None, None] * eye)
+        while bool((info > 0).any()):  # indefinite by rounding: more damping
+            damping[rows[info > 0]] *= 4.0
+            factor, info = torch.linalg.cholesky_ex(hessian + damping[rows, None, None] * eye)
+        step = -torch.cholesky_solve(g[rows].unsqueeze(2), factor).squeeze(2)
+        step = step * torch.clamp(solver.max_step / step.abs().amax(1).clamp(min=eps), max=1.0).unsqueeze(1)
+        predicted = -((g[rows] * step).sum(1) + 0.5 * (step * (hessian @ step.unsqueeze(2)).squeeze(2)).sum(1))
+        f_new, g_new, k_new = fun(x[rows] + step, rows)
+        iterations[rows] += 1
+        decrease = f[rows] - f_new
+        ratio = torch.where(torch.isfinite(f_new), decrease / predicted.clamp(min=eps * (1.0 + f[rows].abs())), -1.0)
+        good = ratio > 1e-4
+        damping[rows] = torch.where(
+            ratio > 0.75, damping[rows] / 3.0, torch.where(ratio < 0.25, damping[rows] * 4.0, damping[rows])
         )
-        update = good[curvature_ok]
-        s_hist[update] = torch.cat([s_hist[update, 1:], step[curvature_ok].unsqueeze(1)], 1)
-        y_hist[update] = torch.cat([y_hist[update, 1:], change[curvature_ok].unsqueeze(1)], 1)
-        rho[update] = torch.cat([rho[update, 1:], 1.0 / (step * change).sum(1)[curvature_ok].unsqueeze(1)], 1)
-        converged = (decrease <= ftol * (1.0 + f[good].abs())) | (g[good].abs().amax(1) <= solver.gtol)
-        active[good[converged]] = False
-        active[rows[~accepted]] = False  # no descent along the direction: a (local) minimum at this precision
-    return x, f, iterations, evaluations
+        finite = torch.isfinite(f_new) & torch.isfinite(g_new).all(1)
+        rest = g_new - g[rows] - (k_new @ step.unsqueeze(2)).squeeze(2)
+        moved = finite & (
+            torch.linalg.vector_norm(step, dim=1) > eps * (1.0 + torch.linalg.vector_norm(x[rows], dim=1))
+        )
+        update = rows[moved]
+        learned[update] = _damped_bfgs(learned[update], step[moved], rest[moved], started[update])
+        started[update] = True
+        kept = rows[good]
+        x[kept] = x[kept] + step[good]
+        f[kept], g[kept], known[kept] = f_new[good], g_new[good], k_new[good]
+        converged = good & ((decrease <= ftol * (1.0 + f[rows].abs())) | (g_new.abs().amax(1) <= solver.gtol))
+        active[rows[converged]] = False
+        active[rows[damping[rows] > 1e12]] = False  # no step helps: a minimum at this precision
+    return x, f, iterations
 
 
-def _two_loop(g: torch.Tensor, s: torch.Tensor, y: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
-    """-H g for each problem from its own history (newest last; empty slots have rho = 0)."""
-    q = g.clone()
-    alphas = []
-    for i in range(s.shape[1] - 1, -1, -1):
-        a = rho[:, i] * (s[:, i] * q).sum(1)
-        q = q - a.unsqueeze(1) * y[:, i]
-        alphas.append(a)
-    yy = (y[:, -1] * y[:, -1]).sum(1)
-    gamma = torch.where(rho[:, -1] > 0, (s[:, -1] * y[:, -1]).sum(1) / yy.clamp(min=torch.finfo(g.dtype).tiny), 1.0)
-    r = gamma.unsqueeze(1) * q
-    for i, a in zip(range(s.shape[1]), reversed(alphas), strict=True):
-        b = rho[:, i] * (y[:, i] * r).sum(1)
-        r = r + (a - b).unsqueeze(1) * s[:, i]
-    return -r
+def _damped_bfgs(b: torch.Tensor, s: torch.Tensor, y: torch.Tensor, started: torch.Tensor) -> torch.Tensor:
+    """Powell-damped BFGS update of Hessian approximations b (R, n, n) with steps s and secants y; an
+    unstarted b is first set to |y| / |s| times the identity. Updates that rounding made unsafe are skipped."""
+    tiny = torch.finfo(s.dtype).tiny
+    scale = torch.linalg.vector_norm(y, dim=1) / torch.linalg.vector_norm(s, dim=1)
+    eye = torch.eye(s.shape[1], dtype=s.dtype)
+    b = torch.where(started[:, None, None], b, scale.clamp(min=1e-8)[:, None, None] * eye)
+    bs = (b @ s.unsqueeze(2)).squeeze(2)
+    sbs = (s * bs).sum(1)
+    sy = (s * y).sum(1)
+    theta = torch.where(sy >= 0.2 * sbs, torch.ones_like(sy), 0.8 * sbs / (sbs - sy).clamp(min=tiny))
+    r = theta.unsqueeze(1) * y + (1.0 - theta).unsqueeze(1) * bs
+    sr = (s * r).sum(1)
+    safe = (sbs > 0) & (sr > 0)
+    sbs, sr = sbs.clamp(min=tiny), sr.clamp(min=tiny)
+    updated = (
+        b - bs.unsqueeze(2) * bs.unsqueeze(1) / sbs[:, None, None] + r.unsqueeze(2) * r.unsqueeze(1) / sr[:, None, None]
+    )
+    updated = 0.5 * (updated + updated.transpose(1, 2))
+    return torch.where((safe & torch.isfinite(updated).all(2).all(1))[:, None, None], updated, b)
