@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-SUITES = ["ingest", "kinematics", "learning"]
+SUITES = ["ingest", "kinematics", "learning", "planning"]
 
 
 def main() -> None:

@@ -3,9 +3,11 @@
 Problem (``trajopt_planner.py`` of andreea7b/FERL): 5 knots in joint space, start and goal fixed, the 3
 inner knots x 7 joints free; cost = 0.22 * sum_t ||q_t - q_{t-1}||^2 (TrajOpt's ``joint_vel``) +
 sum over segments of (sum_k theta_k * mean of phi_k / range_k at the 4 points (1+s)/4 along the segment)
-* ||q_t - q_{t-1}||. The table (end effector not below z = -0.1016 m) is a smooth penalty:
-``penalty * sum max(0, limit + margin - z)^2`` at every upsampled waypoint (margin 5 mm), so the margin absorbs the
-small violation a quadratic penalty leaves and the limit holds where the robot is sent. The result is
+* ||q_t - q_{t-1}||, where the learned terms' part enters as its absolute value (TrajOpt "ABS" error cost,
+as the authors add learned features), so a learned feature below its training minimum is no reward.
+The table (end effector not below z = -0.1016 m) is a smooth penalty, ``penalty * sum max(0, limit +
+margin - z)^2`` at every upsampled waypoint (margin 1 cm): the margin absorbs the small violation a
+quadratic penalty leaves, so the limit itself holds where the robot is sent. The result is
 upsampled to 41 waypoints (T = 20 s, dt = 0.5 s) by linear interpolation in joint space between
 knots at uniform times, as the authors' ``Trajectory.upsample`` does.
 
@@ -52,7 +54,7 @@ class Problem:
     horizon: float = 20.0
     timestep: float = 0.5
     table_limit: float | None = TABLE_LIMIT
-    table_margin: float = 0.005
+    table_margin: float = 0.01
     penalty: float = 1e4
 
     def __post_init__(self) -> None:
@@ -212,8 +214,11 @@ class Planner:
         states = self.builder(points.reshape(-1, j), self.objects).reshape(p, len(self.mix), -1)
         if self.cost.state_names:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
-            per_point = self.cost(feature_states).reshape(p, k - 1, self.problem.interpolation)
-            cost = cost + (per_point.mean(2) * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
+            values = self.cost.features(feature_states).reshape(p, k - 1, self.problem.interpolation, -1)
+            weighted = values.mean(2) * self.cost.state_weights
+            learned = torch.tensor(self.cost.learned_mask)
+            per_segment = weighted[..., ~learned].sum(-1) + weighted[..., learned].sum(-1).abs()
+            cost = cost + (per_segment * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
         below = cost.new_zeros(p, 0)
         penalty = cost.new_zeros(p)
         if self.problem.table_limit is not None and weight > 0:
@@ -328,7 +333,7 @@ class Planner:
                 cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight)
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
-                known = efficiency.expand(len(rows), -1, -1)
+                known = efficiency.repeat(len(rows), 1, 1)
                 if below.numel() and bool((below > 0).any()):
                     (dz,) = torch.autograd.grad(below.sum(), points)
                     rows_j = torch.einsum("nk,pnj->pnkj", inner_weights, dz[:, self.waypoint_rows]).flatten(2)

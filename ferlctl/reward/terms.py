@@ -305,6 +305,8 @@ class RewardCost(torch.nn.Module):
         self.register_buffer("state_weights", torch.tensor([t.weight for t in state], dtype=dtype))
         self.register_buffer("path_weights", torch.tensor([t.weight / t.range for t in path], dtype=dtype))
         self.register_buffer("scales", torch.tensor([1.0 / t.range for t in state], dtype=dtype))
+        #: Which state terms are learned (the authors' planner takes |sum of their costs| per segment).
+        self.learned_mask = [t.kind in ("feature", "ensemble") for t in state]
         self._functions: list[Callable[[torch.Tensor], torch.Tensor]] = []
         self.learned = torch.nn.ModuleList()
         for term in state:

@@ -21,9 +21,7 @@ def make_feature(directory: Path, seed: int, epochs: int = 3) -> Path:
     """Train a laptop feature on 4 simulated traces (positions subspace) and write it as a FEATURE_DIR."""
     model = RobotModel.load()
     objects = load_scene(LAPTOP_SCENE).objects
-    traces = simulate_traces(
-        model, objects, "laptop", 4, seed=seed, style=TeacherStyle(candidates=1024, max_steps=15)
-    )
+    traces = simulate_traces(model, objects, "laptop", 4, seed=seed, style=TeacherStyle(candidates=1024, max_steps=15))
     builder = RawStateBuilder(model, list(objects))
     positions = np.array([objects[n] for n in objects])
     x = builder.build(np.concatenate(traces), positions)

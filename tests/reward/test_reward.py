@@ -60,12 +60,16 @@ def test_terms_take_the_authors_ranges_and_round_trip(features: tuple[Path, Path
         (json.loads(p.read_text())["$id"], Resource.from_contents(json.loads(p.read_text())))
         for p in SCHEMAS.glob("*.schema.json")
     )
-    jsonschema.Draft202012Validator(json.loads((SCHEMAS / "reward.schema.json").read_text()), registry=registry).validate(doc)
+    jsonschema.Draft202012Validator(
+        json.loads((SCHEMAS / "reward.schema.json").read_text()), registry=registry
+    ).validate(doc)
     back = read_reward(path)
     assert [(t.name, t.kind, t.weight, t.range, t.feature) for t in back.terms] == [
         (t.name, t.kind, t.weight, t.range, t.feature) for t in terms
     ]
-    assert [t.path.resolve() if t.path else None for t in back.terms] == [t.path.resolve() if t.path else None for t in terms]
+    assert [t.path.resolve() if t.path else None for t in back.terms] == [
+        t.path.resolve() if t.path else None for t in terms
+    ]
     assert {i["path"] for i in back.provenance["inputs"]} == {str(single), str(ensemble)}
 
 
@@ -101,7 +105,7 @@ def test_cost_is_the_weighted_sum_of_normalised_features(features: tuple[Path, P
 
 def test_bad_rewards_fail_with_one_line_naming_the_problem(features: tuple[Path, Path], tmp_path: Path) -> None:
     single, _ = features
-    with pytest.raises(UsageError, match="'coffee'.*weight nan is not finite"):
+    with pytest.raises(UsageError, match=r"'coffee'.*weight nan is not finite"):
         make_term("coffee", math.nan)
     with pytest.raises(UsageError, match="no feature folder"):
         make_term("nonsense", 1)
@@ -115,7 +119,7 @@ def test_bad_rewards_fail_with_one_line_naming_the_problem(features: tuple[Path,
         read_reward(path)
     doc["terms"][1]["path"] = "missing-folder"
     path.write_text(json.dumps(doc))
-    with pytest.raises(ArtefactError, match="term 'learned': feature folder .*missing-folder does not exist"):
+    with pytest.raises(ArtefactError, match=r"term 'learned': feature folder .*missing-folder does not exist"):
         read_reward(path)
     no_laptop = {"human": (-0.2, -0.5, 0.6)}
     _, layout = random_states(no_laptop, 2)
