@@ -42,7 +42,7 @@ def test_stage_modules_do_not_import_the_app_and_only_the_cli_prints() -> None:
         assert not calls, path
 
 
-@pytest.mark.parametrize("package", ["recordings", "kinematics", "features", "evaluate", "simulate"])
+@pytest.mark.parametrize("package", ["recordings", "kinematics", "features", "evaluate", "simulate", "planning", "reward"])
 def test_every_public_name_of_a_package_resolves(package: str) -> None:
     module = importlib.import_module(f"ferlctl.{package}")
     assert module.__all__

@@ -154,8 +154,12 @@ def ensemble_members(path: Path) -> list[Path]:
     """The member FEATURE_DIRs of an ensemble folder (``seed-<s>/``, by seed), empty if it is none."""
     if not path.is_dir():
         return []
-    members = [p for p in path.iterdir() if p.name.startswith("seed-") and is_feature_dir(p)]
-    return sorted(members, key=lambda p: (len(p.name), p.name))
+
+    def by_seed(member: Path) -> tuple[int, str]:
+        suffix = member.name[len("seed-") :]
+        return (int(suffix), member.name) if suffix.isdigit() else (1 << 62, member.name)
+
+    return sorted((p for p in path.glob("seed-*") if is_feature_dir(p)), key=by_seed)
 
 
 def load_feature(directory: Path, *, clip: bool = False) -> LoadedFeature:

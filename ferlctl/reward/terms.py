@@ -20,14 +20,14 @@ import torch
 
 from ferlctl.artefacts import provenance, read_json, write_json
 from ferlctl.errors import ArtefactError, FerlError, UsageError
-from ferlctl.features.learn import load_feature
 from ferlctl.features.network import forward_raw
+from ferlctl.features.store import ensemble_members, is_feature_dir, load_feature
 from ferlctl.groundtruth import BUILTIN, ENTRY_POINT_GROUP, resolve
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
-    from ferlctl.features.learn import LoadedFeature
+    from ferlctl.features.store import LoadedFeature
     from ferlctl.kinematics.layout import StateLayout
 
 REWARD_SCHEMA = "ferlctl.reward"
@@ -100,18 +100,8 @@ def _positive_range(value: float, where: str) -> float:
     return float(value)
 
 
-def ensemble_members(folder: Path) -> list[Path]:
-    """The ``seed-*/`` FEATURE_DIRs of an ensemble folder, sorted by seed number then name."""
-
-    def key(p: Path) -> tuple[int, str]:
-        suffix = p.name[len("seed-") :]
-        return (int(suffix), p.name) if suffix.isdigit() else (1 << 62, p.name)
-
-    return sorted((p for p in folder.glob("seed-*") if (p / "feature.json").is_file()), key=key)
-
-
 def _folder_kind(folder: Path, where: str) -> str:
-    if (folder / "feature.json").is_file():
+    if is_feature_dir(folder):
         return "feature"
     if ensemble_members(folder):
         return "ensemble"

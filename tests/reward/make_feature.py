@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ferlctl.features.learn import LearnOptions, StatesData, feature_json, learn_features, write_feature
-from ferlctl.features.trainer import TrainConfig
+from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features, write_features
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.scene import load_scene
 from ferlctl.simulate.traces import TeacherStyle, simulate_traces
+from ferlctl.vocabulary import Order
 
 ROOT = Path(__file__).resolve().parents[2]
 LAPTOP_SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
@@ -27,8 +27,8 @@ def make_feature(directory: Path, seed: int, epochs: int = 3) -> Path:
     x = builder.build(np.concatenate(traces), positions)
     starts = np.cumsum([0, *(len(t) for t in traces[:-1])])
     rows = {i: np.arange(s, s + len(t)) for i, (s, t) in enumerate(zip(starts, traces, strict=True))}
-    data = StatesData(x, builder.layout, "decreasing", rows, {}, {"states": {"robot": None}})
+    data = StatesData(x, builder.layout, Order.decreasing, rows, {}, {"states": {"robot": None}})
     options = LearnOptions(subspace=["positions"], seeds=(seed,), config=TrainConfig(epochs=epochs))
     (feature,) = learn_features(data, options)
-    write_feature(directory, feature, feature_json(feature, data, options, 1, {"ferlctl_version": "test"}))
+    write_features(directory, [feature], data, options, 1, {"ferlctl_version": "test"})
     return directory

@@ -13,7 +13,7 @@ import torch
 from referencing import Registry, Resource
 
 from ferlctl.errors import ArtefactError, UsageError
-from ferlctl.features.learn import load_feature
+from ferlctl.features import load_feature
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
