@@ -42,7 +42,10 @@ def test_stage_modules_do_not_import_the_app_and_only_the_cli_prints() -> None:
         assert not calls, path
 
 
-@pytest.mark.parametrize("package", ["recordings", "kinematics", "features", "evaluate", "simulate", "planning", "reward"])
+PACKAGES = ["recordings", "kinematics", "features", "evaluate", "simulate", "planning", "reward"]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
 def test_every_public_name_of_a_package_resolves(package: str) -> None:
     module = importlib.import_module(f"ferlctl.{package}")
     assert module.__all__

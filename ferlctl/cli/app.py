@@ -11,6 +11,7 @@ import sys
 from typing import Annotated
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from ferlctl import __version__
 from ferlctl.cli import evaluate, features, ingest, simulate, states
@@ -27,20 +28,41 @@ app = typer.Typer(
     rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
 )
+
+
+class Command(TyperCommand):
+    """Help as git and mcap print it: ``INPUT...`` in the usage line, no type tags on arguments."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        for param in self.params:
+            if isinstance(param, TyperArgument):
+                setattr(param, "display_type_rich", lambda ctx: None)  # noqa: B010 - shadow the method per instance
+
+    def collect_usage_pieces(self, ctx: typer.Context) -> list[str]:  # type: ignore[override]
+        """``[OPTIONS]``, then each argument by its metavar; repeated ones end in ``...``."""
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument):
+                name = param.display_name_raw + ("..." if param.nargs != 1 else "")
+                pieces.append(name if param.required else f"[{name}]")
+        return pieces
+
+
 kinematics_app = typer.Typer(help="Check robot models against recorded frames.", no_args_is_help=True)
 simulate_app = typer.Typer(help="Simulated teachers for robot-free runs.", no_args_is_help=True)
 
-app.command("ingest")(ingest.ingest)
-app.command("states")(states.states)
-kinematics_app.command("check")(states.kinematics_check)
+app.command("ingest", cls=Command)(ingest.ingest)
+app.command("states", cls=Command)(states.states)
+kinematics_app.command("check", cls=Command)(states.kinematics_check)
 app.add_typer(kinematics_app, name="kinematics")
-app.command("select-subspace")(features.select_subspace)
-app.command("learn-feature")(features.learn_feature)
-app.command("show")(features.show)
-app.command("apply")(features.apply)
-app.command("testset")(evaluate.testset)
-app.command("evaluate")(evaluate.evaluate)
-simulate_app.command("traces")(simulate.simulate_traces)
+app.command("select-subspace", cls=Command)(features.select_subspace)
+app.command("learn-feature", cls=Command)(features.learn_feature)
+app.command("show", cls=Command)(features.show)
+app.command("apply", cls=Command)(features.apply)
+app.command("testset", cls=Command)(evaluate.testset)
+app.command("evaluate", cls=Command)(evaluate.evaluate)
+simulate_app.command("traces", cls=Command)(simulate.simulate_traces)
 app.add_typer(simulate_app, name="simulate")
 
 

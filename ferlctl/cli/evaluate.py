@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import OutputFile, RobotOption, SceneOption, UrdfOption, parameters
+from ferlctl.cli.options import ForceOption, OutputFile, RobotOption, SceneOption, UrdfOption, claim, parameters
 
 GtOption = Annotated[
     str,
@@ -28,9 +28,10 @@ def testset(
     above_table: Annotated[
         bool, typer.Option("--above-table", help="Keep only states with the end effector above the table.")
     ] = False,
+    force: ForceOption = False,
 ) -> None:
     """Draw evaluation states: joint angles uniform in [0, 2pi), through the kinematics stage."""
-    recorded = parameters(locals())
+    recorded = parameters(locals(), exclude=("force",))
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
     from ferlctl.evaluate.testset import testset_states
@@ -38,6 +39,7 @@ def testset(
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
+    claim(output, "ferlctl.testset", [scene, urdf], force=force)
     set_threads(1)
     model = RobotModel.load(robot, urdf)
     result = testset_states(model, load_scene(scene).objects if scene else {}, n, seed=seed, above_table=above_table)
@@ -53,7 +55,7 @@ def testset(
 def evaluate(
     feature_dirs: Annotated[
         list[Path],
-        typer.Argument(metavar="FEATURE...", help="FEATURE_DIRs or ensemble folders (seeds x numbers of traces)."),
+        typer.Argument(metavar="FEATURE", help="FEATURE_DIRs or ensemble folders (seeds x numbers of traces)."),
     ],
     gt: GtOption,
     testset: Annotated[Path, typer.Option(metavar="FILE", help="Test set from `ferlctl testset`.")],
@@ -64,6 +66,7 @@ def evaluate(
         bool,
         typer.Option("--clip/--no-clip", help="Clip normalised outputs to [0, 1], the feature's range by definition."),
     ] = True,
+    force: ForceOption = False,
 ) -> None:
     """MSE and MSE_norm of learned features against a ground truth, with the paper's figures."""
     from ferlctl.cli import display
@@ -71,6 +74,7 @@ def evaluate(
     from ferlctl.evaluate.scoring import write_report
     from ferlctl.runtime import set_threads
 
+    claim(output, "ferlctl.report", [testset, *feature_dirs], force=force)
     set_threads(1)
     with display.progress_bar("") as bar:
         report = run_evaluate(feature_dirs, gt, testset, clip=clip, parameters={"gt": gt, "clip": clip}, progress=bar)

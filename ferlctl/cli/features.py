@@ -8,11 +8,13 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from ferlctl.cli.options import (
+    ForceOption,
     OutputFile,
     SeedsOption,
     ThreadsOption,
     TraceIdsOption,
     TracesOption,
+    claim,
     parameters,
     parse_candidates,
     parse_int_list,
@@ -83,9 +85,10 @@ def learn_feature(
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
     threads: ThreadsOption = None,
+    force: ForceOption = False,
 ) -> None:
     """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
-    recorded = parameters(locals(), exclude=("states",))
+    recorded = parameters(locals(), exclude=("states", "force"))
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
     from ferlctl.errors import UsageError
@@ -110,6 +113,8 @@ def learn_feature(
         repeat=equivalence_repeat,
         equivalence_weight=equivalence_weight,
     )
+    kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
+    claim(output, kind, [states, subspace_from], force=force)
     threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
     data = _states_data(states)
     with display.progress_bar("learning") as bar:
@@ -151,9 +156,10 @@ def select_subspace(
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
     threads: ThreadsOption = None,
+    force: ForceOption = False,
 ) -> None:
     """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
-    recorded = parameters(locals(), exclude=("states",))
+    recorded = parameters(locals(), exclude=("states", "force"))
     from ferlctl.artefacts import provenance, write_json
     from ferlctl.cli import display
     from ferlctl.features.learn import select_subspace_document
@@ -167,6 +173,7 @@ def select_subspace(
         selection_epochs=selection_epochs,
         selection_folds=selection_folds,
     )
+    claim(output, "ferlctl.subspace", [states], force=force)
     set_threads(threads_for_ensemble(threads, len(options.seeds)))
     data = _states_data(states)
     with display.progress_bar("selecting") as bar:
@@ -242,6 +249,7 @@ def apply(
     ],
     output: OutputFile,
     clip: Annotated[bool, typer.Option("--clip/--no-clip", help="Clip the normalised value to [0, 1].")] = True,
+    force: ForceOption = False,
 ) -> None:
     """Evaluate a learned feature on states."""
     from ferlctl.artefacts import provenance, write_table
@@ -249,6 +257,7 @@ def apply(
     from ferlctl.features.store import apply_feature, load_feature, values_summary
     from ferlctl.kinematics.states import read_states
 
+    claim(output, "ferlctl.apply", [feature_dir, states], force=force)
     feature = load_feature(feature_dir, clip=clip)
     result = apply_feature(feature, read_states(states))
     meta = {

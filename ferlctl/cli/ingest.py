@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import OutputFile, SceneOption, csv_list, parameters, parse_fields
+from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, csv_list, parameters, parse_fields
 from ferlctl.recordings.options import IngestOptions
 from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
 
@@ -18,7 +18,7 @@ def ingest(
     inputs: Annotated[
         list[Path],
         typer.Argument(
-            metavar="INPUT...",
+            metavar="INPUT",
             help="ROS1 .bag files, rosbag2 directories, .mcap files, or folders of them (one trace per file).",
             show_default=False,
         ),
@@ -73,14 +73,16 @@ def ingest(
     salvage: Annotated[
         bool, typer.Option("--salvage", help="Read a damaged or truncated recording as far as it is intact.")
     ] = _DEFAULTS.salvage,
+    force: ForceOption = False,
 ) -> None:
     """Turn ROS1/ROS2 bags and MCAP files into a Parquet traces dataset."""
-    recorded = parameters(locals(), exclude=("inputs",))
+    recorded = parameters(locals(), exclude=("inputs", "force"))
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
     from ferlctl.recordings.dataset import ingest as run_ingest
     from ferlctl.scene import load_scene
 
+    claim(output, "ferlctl.ingest", [*inputs, segments, scene], force=force)
     options = IngestOptions(
         fmt=fmt,
         topic=topic,

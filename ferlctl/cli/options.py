@@ -128,3 +128,16 @@ ThreadsOption = Annotated[
     int | None,
     typer.Option("--threads", metavar="N", help="torch threads (default: 1 for one network, 2 for ensembles of 4+)."),
 ]
+ForceOption = Annotated[
+    bool, typer.Option("--force", help="Replace an existing ferlctl artefact of another kind at the output.")
+]
+
+
+def claim(output: Path, kind: str, inputs: list[Path | None], *, force: bool = False) -> None:
+    """Refuse an output that would destroy an input or the user's files; say what it replaces."""
+    from ferlctl.artefacts import claim_output
+    from ferlctl.cli import display
+
+    replaced = claim_output(output, kind, [p for p in inputs if p is not None], force=force)
+    if replaced:
+        display.note(f"replacing the existing {replaced}")

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ferlctl.cli.evaluate import GtOption
-from ferlctl.cli.options import RobotOption, SceneOption, UrdfOption
+from ferlctl.cli.options import ForceOption, RobotOption, SceneOption, UrdfOption, claim
 from ferlctl.vocabulary import Format, Order
 
 
@@ -26,6 +26,7 @@ def simulate_traces(
     order: Annotated[
         Order, typer.Option(help="Write traces high->low (decreasing, the paper's protocol) or low->high.")
     ] = Order.decreasing,
+    force: ForceOption = False,
 ) -> None:
     """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording."""
     from ferlctl.cli import display
@@ -34,6 +35,7 @@ def simulate_traces(
     from ferlctl.scene import load_scene
     from ferlctl.simulate.traces import simulate_recording
 
+    claim(output, "ferlctl.recording", [scene, urdf], force=force)
     set_threads(1)
     model = RobotModel.load(robot, urdf)
     result = simulate_recording(

@@ -7,7 +7,16 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import BaseOption, EeOption, OutputFile, RobotOption, UrdfOption, parameters
+from ferlctl.cli.options import (
+    BaseOption,
+    EeOption,
+    ForceOption,
+    OutputFile,
+    RobotOption,
+    UrdfOption,
+    claim,
+    parameters,
+)
 from ferlctl.vocabulary import Precision
 
 
@@ -25,9 +34,10 @@ def states(
         Precision, typer.Option(help="Precision of the kinematics and the stored states.")
     ] = Precision.float64,
     threads: Annotated[int, typer.Option(metavar="N", help="torch threads (1 is fastest for these tensors).")] = 1,
+    force: ForceOption = False,
 ) -> None:
     """Forward kinematics from a URDF: joint angles -> the paper's raw state (angles, frames, objects)."""
-    recorded = parameters(locals(), exclude=("traces",))
+    recorded = parameters(locals(), exclude=("traces", "force"))
     from ferlctl.artefacts import provenance, read_table, write_table
     from ferlctl.cli import display
     from ferlctl.kinematics.model import RobotModel
@@ -35,6 +45,7 @@ def states(
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
+    claim(output, "ferlctl.states", [traces, urdf, scene], force=force)
     set_threads(threads)
     table, meta = read_table(traces, "traces", ("dataset", "traces"))
     model = RobotModel.load(robot, urdf, base=base, ee=ee)

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 JOINT_ANGLES_DEF = "\n".join(f"float32 joint{i}" for i in range(1, 8)) + "\n"
 DEFAULT_TOPIC = "/joint_states"
 ANNOTATION_TOPIC = "/ferl/annotations"
+PROVENANCE_TOPIC = "/ferl/provenance"
 
 
 @dataclass
@@ -118,6 +119,10 @@ def write_ros1(
     with Writer(path) as writer:
         conn = writer.add_connection(topic, msgtype, typestore=store)
         notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
+        if session.provenance:  # a bag has no metadata records: provenance is one message before the rest
+            origin = writer.add_connection(PROVENANCE_TOPIC, "std_msgs/msg/String", typestore=store)
+            record = _string(store, json.dumps(session.provenance, sort_keys=True))
+            writer.write(origin, session.start_ns, store.serialize_ros1(record, "std_msgs/msg/String"))
         for stamp, q, text in _interleaved(session, annotations=annotations):
             if q is None:
                 assert notes is not None

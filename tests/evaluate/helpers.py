@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from tests.conftest import run_cli
 
@@ -57,16 +56,3 @@ def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str]) -> Path:
     result = run_cli("learn-feature", states, *learn, "--seeds", teacher_seed, "-o", feature)
     assert result.code == 0, result.stderr
     return feature
-
-
-@pytest.fixture(scope="module")
-def table_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path], Path]:
-    tmp = tmp_path_factory.mktemp("table")
-    testset = tmp / "test.parquet"
-    assert run_cli("testset", "--scene", SCENE, "--above-table", "-n", "10000", "-o", testset).code == 0
-    features = [pipeline(tmp, "table", seed, []) for seed in (0, 1, 2)]
-    report = tmp / "report"
-    result = run_cli("evaluate", *features, "--gt", "table", "--testset", testset, "-o", report)
-    assert result.code == 0, result.stderr
-    assert "report.html" in result.stdout
-    return report, features, testset

@@ -8,13 +8,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-import pytest
 import torch
 
 from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, write_features
 from ferlctl.features.tuples import TraceSpec
 from ferlctl.kinematics.states import read_states
-from tests.conftest import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -80,28 +78,6 @@ def phi_at(feature_dir: Path, value: float) -> float:
     feature = load_feature(feature_dir)
     with torch.no_grad():
         return float(feature.module(torch.tensor([[value, 0.0, 0.0]])))
-
-
-@pytest.fixture(scope="module")
-def coffee_states(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from tests.conftest import SHARED
-
-    if not (SHARED / "ros2").is_dir():
-        pytest.skip("../shared/data/ferl is not present")
-    tmp = tmp_path_factory.mktemp("coffee")
-    assert (
-        run_cli(
-            "ingest",
-            SHARED / "ros2" / "coffee",
-            "--scene",
-            ROOT / "examples/scenes/laptop.yaml",
-            "-o",
-            tmp / "t.parquet",
-        ).code
-        == 0
-    )
-    assert run_cli("states", tmp / "t.parquet", "-o", tmp / "s.parquet").code == 0
-    return tmp / "s.parquet"
 
 
 def quality(states: Path, gt: str, subspace: str | None, seeds: tuple[int, ...]) -> float:

@@ -1,0 +1,23 @@
+"""The simulated table pipeline (3 seeds, evaluated once per module) that the report tests read."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import run_cli
+from tests.evaluate.helpers import SCENE, pipeline
+
+
+@pytest.fixture(scope="module")
+def table_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path], Path]:
+    tmp = tmp_path_factory.mktemp("table")
+    testset = tmp / "test.parquet"
+    assert run_cli("testset", "--scene", SCENE, "--above-table", "-n", "10000", "-o", testset).code == 0
+    features = [pipeline(tmp, "table", seed, []) for seed in (0, 1, 2)]
+    report = tmp / "report"
+    result = run_cli("evaluate", *features, "--gt", "table", "--testset", testset, "-o", report)
+    assert result.code == 0, result.stderr
+    assert "report.html" in result.stdout
+    return report, features, testset
