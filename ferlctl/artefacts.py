@@ -16,7 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ferlctl import __version__
-from ferlctl.errors import ArtefactError
+from ferlctl.errors import ArtefactError, UsageError
 
 
 def sha256_path(path: Path) -> str:
@@ -134,8 +134,11 @@ def write_table(path: Path, table: pa.Table, metadata: Mapping[str, Any]) -> Non
 def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tuple[pa.Table, dict[str, Any]]:
     """Read a ferlctl Parquet artefact and its decoded ``ferlctl.*`` metadata."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         msg = f"{path}: no such {kind} file"
+        raise UsageError(msg)
+    if not path.is_file():
+        msg = f"{path}: a folder, not a {kind} file"
         raise ArtefactError(msg)
     try:
         table = pq.read_table(path)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from ferlctl.errors import UsageError
+from ferlctl.errors import FerlError, UsageError
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -125,7 +125,7 @@ def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
         module_name, _, attribute = name.partition(":")
         try:
             function = getattr(importlib.import_module(module_name), attribute)
-        except (ImportError, AttributeError) as err:
+        except (ImportError, AttributeError, ValueError) as err:
             msg = f"cannot import it ({err})"
             raise UsageError(msg, parameter="gt", value=name) from None
         if not callable(function):
@@ -137,6 +137,18 @@ def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
 
 def evaluate_gt(name: str, states: torch.Tensor, layout: StateLayout) -> torch.Tensor:
     """Ground-truth values normalised to [0, 1] by their maximum over these states (paper protocol)."""
-    values = resolve(name)(states, layout)
+    try:
+        values = resolve(name)(states, layout)
+    except FerlError:
+        raise
+    except Exception as err:  # a user's function: any failure is theirs to read, in one line
+        raise UsageError(
+            f"the function failed on the states ({type(err).__name__}: {err})", parameter="gt", value=name
+        ) from None
+    if not isinstance(values, torch.Tensor) or values.shape != (len(states),) or not torch.isfinite(values).all():
+        msg = "must return one finite value per state (a tensor of shape (B,))"
+        raise UsageError(msg, parameter="gt", value=name)
+    if not len(values):
+        raise UsageError("no states to evaluate it on", parameter="gt", value=name)
     peak = values.max()
     return values / peak if float(peak) > 0 else values

@@ -14,7 +14,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from ferlctl import __version__
-from ferlctl.cli import evaluate, features, ingest, simulate, states
+from ferlctl.cli import evaluate, features, ingest, reward, simulate, states
 from ferlctl.cli.options import flag, render_message, render_value
 from ferlctl.errors import FerlError
 
@@ -51,6 +51,7 @@ class Command(TyperCommand):
 
 kinematics_app = typer.Typer(help="Check robot models against recorded frames.", no_args_is_help=True)
 simulate_app = typer.Typer(help="Simulated teachers for robot-free runs.", no_args_is_help=True)
+reward_app = typer.Typer(help="Rewards: weighted sums of features.", no_args_is_help=True)
 
 app.command("ingest", cls=Command)(ingest.ingest)
 app.command("states", cls=Command)(states.states)
@@ -64,6 +65,11 @@ app.command("testset", cls=Command)(evaluate.testset)
 app.command("evaluate", cls=Command)(evaluate.evaluate)
 simulate_app.command("traces", cls=Command)(simulate.simulate_traces)
 app.add_typer(simulate_app, name="simulate")
+reward_app.command("init", cls=Command)(reward.reward_init)
+reward_app.command("show", cls=Command)(reward.reward_show)
+app.add_typer(reward_app, name="reward")
+app.command("pairs", cls=Command)(reward.pairs)
+app.command("plan", cls=Command)(reward.plan)
 
 
 def _version(value: bool) -> None:

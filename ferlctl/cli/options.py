@@ -16,7 +16,7 @@ from ferlctl.features.options import DEFAULT_CANDIDATES
 from ferlctl.recordings.options import FieldSpec
 
 #: Library parameter names whose flag is not ``--<name with dashes>``.
-FLAG_OF = {"fmt": "--format", "count": "-n", "repeat": "--equivalence-repeat", "ee": "--ee"}
+FLAG_OF = {"fmt": "--format", "count": "-n", "repeat": "--equivalence-repeat", "pairs_file": "--pairs"}
 
 
 def flag(parameter: str) -> str:

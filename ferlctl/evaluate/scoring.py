@@ -146,6 +146,9 @@ def evaluate(
 
     resolve(gt)
     tests = read_states(testset_path, "test set")
+    if not len(tests.x):
+        msg = f"{testset_path}: the test set holds no states"
+        raise EvaluationError(msg)
     features = load_features(feature_paths, clip=clip)
     progress.start("evaluating", 1)
     results, truth, groups = evaluate_features(features, gt, tests, clip=clip)

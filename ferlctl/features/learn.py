@@ -56,6 +56,9 @@ class StatesData:
     def from_states(cls, states: States) -> StatesData:
         """Index a states artefact by trace (rows of each trace sorted by step) and check its labels."""
         where, meta, trace, step = states.where, states.meta, states.trace, states.step
+        if meta.get("dataset", {}).get("kind") == "demos":
+            msg = f"{where}: holds task demonstrations, not feature traces (ingested with kind demos)"
+            raise FeatureError(msg)
         if not len(trace):
             msg = f"{where}: holds no states"
             raise FeatureError(msg)

@@ -16,7 +16,7 @@ import pyarrow as pa
 import torch
 
 from ferlctl.artefacts import atomic_directory, read_json
-from ferlctl.errors import ArtefactError, FeatureError
+from ferlctl.errors import ArtefactError, FeatureError, UsageError
 from ferlctl.features.network import Architecture, FeatureModule, load_weights, save_weights
 
 if TYPE_CHECKING:
@@ -166,7 +166,7 @@ def load_feature(directory: Path, *, clip: bool = False) -> LoadedFeature:
     """Read a FEATURE_DIR as a torch module (differentiable; weights via safetensors only)."""
     if not directory.exists():
         msg = f"{directory}: no such feature directory"
-        raise ArtefactError(msg)
+        raise UsageError(msg)
     if not directory.is_dir():
         msg = f"{directory}: not a feature directory (a file)"
         raise ArtefactError(msg)

@@ -92,6 +92,11 @@ def read_states(path: Path, kind: str = "states") -> States:
     if missing:
         msg = f"{path}: {kind} lack column(s) {', '.join(missing[:5])}"
         raise ArtefactError(msg)
+    numeric = [c for c in layout.columns if pa.types.is_floating(table.schema.field(c).type)]
+    if len(numeric) != len(layout.columns):
+        odd = next(c for c in layout.columns if c not in numeric)
+        msg = f"{path}: column {odd} holds {table.schema.field(odd).type}, not numbers"
+        raise ArtefactError(msg)
     x = np.column_stack([table.column(c).to_numpy() for c in layout.columns]).astype(np.float64)
     if not np.isfinite(x).all():
         row = int(np.argwhere(~np.isfinite(x))[0][0])
@@ -122,6 +127,8 @@ def object_positions(
     first = list(scene.objects) if scene else list(dataset_objects)
     names = list(dict.fromkeys([*first, *(n for t in traces for n in t.get("objects", {}))]))
     positions = np.empty((len(traces), len(names), 3))
+    if not names:  # a robot with no scene objects: states without object columns
+        return names, positions
     for k, trace in enumerate(traces):
         merged = {**(scene.objects if scene else {}), **{n: tuple(v) for n, v in trace.get("objects", {}).items()}}
         lacking = [n for n in names if n not in merged]
@@ -143,6 +150,9 @@ def build_states(
     progress: Progress = SILENT,
 ) -> StatesResult:
     """Raw states of every row of a traces table, keyed by its trace/step columns."""
+    if "states" in meta or meta["dataset"].get("schema") != "ferlctl.traces":
+        msg = f"{where}: a states artefact, not traces from ingest"
+        raise KinematicsError(msg)
     dataset, traces = meta["dataset"], meta["traces"]
     check_joints(model, list(dataset["joints"]), where)
     frame = table.select(["trace", "step", *model.joint_names])

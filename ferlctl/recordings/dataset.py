@@ -14,7 +14,7 @@ from ferlctl.progress import SILENT
 from ferlctl.recordings import segment as seg
 from ferlctl.recordings.containers import expand_inputs, open_recording
 from ferlctl.recordings.joints import extract_joints, is_joint_topic
-from ferlctl.vocabulary import Order, TimeBasis
+from ferlctl.vocabulary import Kind, Order, TimeBasis
 
 if TYPE_CHECKING:
     from ferlctl.progress import Progress
@@ -187,8 +187,10 @@ def ingest(
         raise RecordingError(msg)
     if options.order is not None and stated and stated != {options.order}:
         notes.append(f"the given order {options.order} overrides the annotations' {stated.pop()}")
-    order_source = "option" if options.order else "annotations" if stated else "default"
-    order = options.order or (Order(stated.pop()) if stated else Order.increasing)
+    order_source: str | None = "option" if options.order else "annotations" if stated else "default"
+    order: Order | None = options.order or (Order(stated.pop()) if stated else Order.increasing)
+    if options.kind is Kind.demos:  # a demonstration goes from start to goal: no teaching direction
+        order, order_source = None, None
     scene_names = list(options.scene.objects) if options.scene else []
     object_names = list(dict.fromkeys([*scene_names, *(n for t in traces for n in t["objects"])]))
     table = _table(columns, joint_rows, names, have_header=have_header)

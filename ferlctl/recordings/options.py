@@ -50,5 +50,9 @@ class IngestOptions:
                 except ValueError:
                     choices = ", ".join(kind)
                     raise UsageError(f"choose one of {choices}", parameter=name, value=value) from None
+        if self.joints is not None and len(set(self.joints)) != len(self.joints):
+            raise UsageError("a joint may be named once", parameter="joints", value=self.joints)
+        if self.kind is Kind.demos and self.order is not None:
+            raise UsageError("applies to feature traces, not demonstrations", parameter="order", value=str(self.order))
         if not self.trim >= 0:
             raise UsageError("must be 0 or more", parameter="trim", value=self.trim)

@@ -13,8 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ferlctl.vocabulary import Format
+
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
     from pathlib import Path
 
     from rosbags.typesys.store import Typestore
@@ -202,3 +204,13 @@ def write_mcap(
         if session.provenance:
             writer.add_metadata("ferlctl", session.provenance)
         writer.finish()  # type: ignore[no-untyped-call]
+
+
+def write_recording(path: Path, session: Session, fmt: Format) -> None:
+    """A session in the named container: ROS1 bag, rosbag2 directory (mcap storage) or plain MCAP."""
+    writers: dict[Format, Callable[[Path, Session], None]] = {
+        Format.ros1: write_ros1,
+        Format.ros2: write_rosbag2,
+        Format.mcap: write_mcap,
+    }
+    writers[fmt](path, session)

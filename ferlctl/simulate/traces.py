@@ -24,7 +24,6 @@ from ferlctl.seeding import rng as seeded_rng
 from ferlctl.vocabulary import Format, Order
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
 
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
@@ -141,7 +140,7 @@ def simulate_recording(
     """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
     from ferlctl import __version__
     from ferlctl.artefacts import sha256_path, staged_path
-    from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_rosbag2
+    from ferlctl.recordings.writers import Session, write_recording
 
     objects = scene.objects if scene else {}
     traces = simulate_traces(model, objects, gt, count, seed=seed)  # high -> low
@@ -167,11 +166,6 @@ def simulate_recording(
         provenance=record,
         objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
     )
-    writers: dict[Format, Callable[[Path, Session], None]] = {
-        Format.ros1: write_ros1,
-        Format.ros2: write_rosbag2,
-        Format.mcap: write_mcap,
-    }
     with staged_path(output) as target:
-        writers[fmt](target, session)
+        write_recording(target, session, fmt)
     return SimulatedRecording(output, traces, order, fmt)
