@@ -15,7 +15,7 @@ OUT ?= build/experiments/$(GT)
 RECORDING ?= $(OUT)/simulated.mcap
 
 states := $(OUT)/states.parquet
-features := $(foreach n,$(TRACES),$(OUT)/traces-$(n)/done)
+features := $(foreach n,$(TRACES),$(OUT)/traces-$(n)/features)
 
 .PHONY: all
 all: $(OUT)/report/report.json
@@ -36,10 +36,10 @@ $(OUT)/testset.parquet: $(SCENE)
 $(OUT)/subspace.json: $(states)
 	$(FERLCTL) select-subspace $(states) --seeds 0-9 -o $@
 
-$(OUT)/traces-%/done: $(states) $(SUBSPACE)
-	$(FERLCTL) learn-feature $(states) --traces $* --seeds $(SEEDS) --subspace-from $(SUBSPACE) -o $(@D)
-	touch $@
+# one seed writes a FEATURE_DIR, several an ensemble folder: evaluate takes either
+$(OUT)/traces-%/features: $(states) $(SUBSPACE)
+	$(FERLCTL) learn-feature $(states) --traces $* --seeds $(SEEDS) --subspace-from $(SUBSPACE) --force -o $@
 
 $(OUT)/report/report.json: $(features) $(OUT)/testset.parquet
-	$(FERLCTL) evaluate $(foreach n,$(TRACES),$(OUT)/traces-$(n)/seed-*) --gt $(GT) \
+	$(FERLCTL) evaluate $(features) --gt $(GT) \
 	  --testset $(OUT)/testset.parquet -o $(OUT)/report
