@@ -38,6 +38,8 @@ def states(
     set_threads(threads)
     table, meta = read_table(traces, "traces", ("dataset", "traces"))
     model = RobotModel.load(robot, urdf, base=base, ee=ee)
+    for note in model.notes:
+        display.note(note)
     with display.progress_bar("") as bar:
         result = build_states(
             table, meta, model, load_scene(scene) if scene else None, where=str(traces), dtype=dtype, progress=bar
@@ -84,6 +86,8 @@ def kinematics_check(
 
     set_threads(1)
     model = RobotModel.load(robot, urdf, base=base, ee=ee)
+    for note in model.notes:
+        display.note(note)
     recorded = np.concatenate([load_recorded_frames(p, model) for p in against])
     errors = check_against(model, recorded, getattr(torch, dtype))
     display.table(

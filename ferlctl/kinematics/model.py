@@ -1,11 +1,17 @@
-"""Robot models: a URDF parsed by pytorch-kinematics, evaluated by a batched frame-by-frame kernel.
+"""Robot models: a URDF's links and joints, built by pytorch-kinematics, evaluated by a batched kernel.
 
-pytorch-kinematics owns the model: it parses the URDF and gives the frame tree (BFS order,
-parents, joint types, axes, joint order). Two things are done on top of it:
+Kinematics needs links and joints only. The URDF is read here first (plain XML, no DOCTYPE, so no
+entity expansion): links by name, joints by type, parent, child, origin and axis. Nothing else is
+read (visuals, limits, ...); the other elements of <robot> (transmissions, gazebo, materials, ...)
+are counted in one note. The tree is checked here, so a broken file is refused with the element and
+the reason in one line. A joint without an axis turns about x, as the URDF specification says
+(pytorch-kinematics alone would take z); a mimic joint is an independent joint angle (noted). The
+cleaned XML then goes to pytorch-kinematics, which gives the frame tree (BFS order, parents, joint
+types, joint order). Two things are done on top of it:
 
 * exact origins: pytorch-kinematics converts URDF origins to float32 before building transforms,
-  so its float64 path is only ~1e-6 accurate; we rebuild every static offset in float64 from the
-  same parse (its ``urdf_parser_py`` keeps Python floats);
+  so its float64 path is only ~1e-6 accurate; we rebuild every static offset in float64 from our
+  own parse;
 * speed: frames are composed as rotation (3x3) and position parts, one GEMM of the whole batch per
   frame plus a cos/sin column mix for a revolute joint, instead of 4x4 matmuls per frame. The
   result equals ``chain.forward_kinematics_tensor`` (checked in the tests) and is differentiable.
@@ -15,6 +21,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import xml.etree.ElementTree as ET
+from collections import Counter
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -31,6 +39,209 @@ if TYPE_CHECKING:
 EMBEDDED_ROBOTS = {"j2s7s300": "j2s7s300.urdf"}
 DEFAULT_ROBOT = "j2s7s300"
 _FIXED, _REVOLUTE, _PRISMATIC = 0, 1, 2
+_MOVABLE = ("revolute", "continuous", "prismatic")
+_UNSUPPORTED = ("floating", "planar")
+_DEFAULT_AXIS = (1.0, 0.0, 0.0)  # the URDF specification's default
+
+_Vector = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class _Joint:
+    """What the kinematics reads of a URDF joint: its type, its two links, its origin and axis."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: _Vector
+    rpy: _Vector
+    axis: _Vector
+    mimic: bool
+
+
+@dataclass(frozen=True)
+class _Kinematics:
+    """The links and joints of a URDF, checked to form one tree, and the count of elements left out."""
+
+    name: str | None
+    links: list[str]
+    joints: list[_Joint]
+    ignored: dict[str, int]
+
+    def xml(self) -> bytes:
+        """The cleaned URDF for pytorch-kinematics: links by name, joints with explicit origin and axis."""
+        robot = ET.Element("robot", {} if self.name is None else {"name": self.name})
+        for link in self.links:
+            ET.SubElement(robot, "link", {"name": link})
+        for joint in self.joints:
+            node = ET.SubElement(robot, "joint", {"name": joint.name, "type": joint.type})
+            ET.SubElement(node, "parent", {"link": joint.parent})
+            ET.SubElement(node, "child", {"link": joint.child})
+            ET.SubElement(node, "origin", {"xyz": _text(joint.xyz), "rpy": _text(joint.rpy)})
+            ET.SubElement(node, "axis", {"xyz": _text(joint.axis)})
+        return ET.tostring(robot)
+
+    def movable_leaves(self) -> list[str]:
+        """Links moved by a movable joint with no movable joint below them: the candidate end effectors."""
+        children: dict[str, list[_Joint]] = {}
+        for joint in self.joints:
+            children.setdefault(joint.parent, []).append(joint)
+
+        def moves_below(link: str) -> bool:
+            return any(j.type in _MOVABLE or moves_below(j.child) for j in children.get(link, []))
+
+        return [j.child for j in self.joints if j.type in _MOVABLE and not moves_below(j.child)]
+
+    def ancestors(self, link: str) -> list[str]:
+        """The links from ``link``'s parent up to the root."""
+        parents = {j.child: j.parent for j in self.joints}
+        chain = []
+        while link in parents:
+            link = parents[link]
+            chain.append(link)
+        return chain
+
+
+def _text(vector: _Vector) -> str:
+    """A vector as URDF text that reads back to the same floats."""
+    return " ".join(repr(v) for v in vector)
+
+
+class _NoDoctype(ET.TreeBuilder):
+    """A tree builder that refuses a DOCTYPE, so no entity is ever declared or expanded."""
+
+    def doctype(self, name: str, pubid: str | None, system: str | None) -> None:
+        """Stop at the declaration."""
+        msg = f"a DOCTYPE declaration (<!DOCTYPE {name}>): a robot model is plain XML, without entities"
+        raise ValueError(msg)
+
+
+def _malformed(source: str, detail: str) -> KinematicsError:
+    """The one-line error for a URDF that cannot be a robot model."""
+    return KinematicsError(f"{source}: malformed URDF: {detail}")
+
+
+def _read_xml(text: str, source: str) -> ET.Element:
+    """The XML tree of a URDF text (a leading byte-order mark or blank lines are allowed)."""
+    parser = ET.XMLParser(target=_NoDoctype())
+    try:
+        parser.feed(text.lstrip("\ufeff \t\r\n"))
+        return parser.close()
+    except ET.ParseError as err:
+        raise _malformed(source, f"not well-formed XML ({err})") from None
+    except ValueError as err:
+        raise _malformed(source, str(err)) from None
+
+
+def _vector(source: str, where: str, node: ET.Element | None, attribute: str, default: _Vector) -> _Vector:
+    """Three finite numbers from an attribute of ``node`` (``default`` when the element or attribute is absent)."""
+    text = None if node is None else node.get(attribute)
+    if node is None or text is None:
+        return default
+    try:
+        x, y, z = (float(v) for v in text.split())
+    except ValueError:
+        x = y = z = math.nan
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise _malformed(source, f"{where}: <{_local(node)} {attribute}={text!r}> is not three finite numbers")
+    return x, y, z
+
+
+def _local(node: ET.Element) -> str:
+    """An element's tag without its namespace."""
+    return node.tag.rpartition("}")[2]
+
+
+def _parse_joint(source: str, node: ET.Element, number: int, ns: str, links: set[str]) -> _Joint:
+    """One <joint>, with its links declared and its numbers finite."""
+    name = node.get("name")
+    if not name:
+        raise _malformed(source, f"<joint> number {number} has no name")
+    where = f"joint {name!r}"
+    kind = node.get("type")
+    if kind in _UNSUPPORTED:
+        supported = "only revolute, continuous, prismatic and fixed joints are supported"
+        raise _malformed(source, f"{where} is {kind}: {supported}")
+    if kind not in (*_MOVABLE, "fixed"):
+        raise _malformed(source, f"{where} has no type" if kind is None else f"{where} has an unknown type {kind!r}")
+    ends = []
+    for end in ("parent", "child"):
+        element = node.find(ns + end)
+        link = None if element is None else element.get("link")
+        if not link:
+            raise _malformed(source, f"{where} has no <{end} link=...>")
+        if link not in links:
+            raise _malformed(source, f"{where}: its {end} link {link!r} is not declared by a <link>")
+        ends.append(link)
+    origin = node.find(ns + "origin")
+    xyz = _vector(source, where, origin, "xyz", (0.0, 0.0, 0.0))
+    rpy = _vector(source, where, origin, "rpy", (0.0, 0.0, 0.0))
+    axis = _vector(source, where, node.find(ns + "axis"), "xyz", _DEFAULT_AXIS)
+    if kind in _MOVABLE and not any(axis):
+        raise _malformed(source, f"{where}: its <axis> is zero")
+    return _Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, node.find(ns + "mimic") is not None)
+
+
+def _check_tree(source: str, links: list[str], joints: list[_Joint]) -> None:
+    """Every link has at most one parent joint, no joints form a cycle, and there is exactly one root."""
+    parent_of: dict[str, _Joint] = {}
+    for joint in joints:
+        if joint.child in parent_of:
+            first = parent_of[joint.child].name
+            raise _malformed(source, f"link {joint.child!r} is the child of two joints, {first!r} and {joint.name!r}")
+        parent_of[joint.child] = joint
+    roots = [link for link in links if link not in parent_of]
+    reached, todo = set(roots), list(roots)
+    while todo:
+        link = todo.pop()
+        for joint in joints:
+            if joint.parent == link and joint.child not in reached:
+                reached.add(joint.child)
+                todo.append(joint.child)
+    for link in links:
+        if link not in reached:  # following its parents never reaches a root: they loop
+            path = [link]
+            while (parent := parent_of[path[-1]].parent) not in path:
+                path.append(parent)
+            loop = path[path.index(parent) :][::-1]  # parent to child
+            start = loop.index(min(loop, key=links.index))  # begin where the file does
+            loop = loop[start:] + loop[:start]
+            names = ", ".join(repr(parent_of[child].name) for child in loop)
+            raise _malformed(source, f"the joints {names} form a cycle ({' -> '.join([*loop, loop[0]])})")
+    if len(roots) > 1:
+        detail = f"{len(roots)} root links ({', '.join(roots)}): the joints must connect all links in one tree"
+        raise _malformed(source, detail)
+
+
+def _parse_urdf(text: str, source: str) -> _Kinematics:
+    """The links and joints of a URDF text, checked; everything else is counted and left out."""
+    root = _read_xml(text, source)
+    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
+    if root.tag != ns + "robot":
+        raise _malformed(source, f"the top element is <{_local(root)}>, not <robot>")
+    xacro = [_local(node) for node in root.iter() if node.tag.startswith("{") and "xacro" in node.tag.partition("}")[0]]
+    if xacro:
+        raise _malformed(source, f"unexpanded xacro (<xacro:{xacro[0]}>): expand it with xacro first")
+    links: list[str] = []
+    for number, node in enumerate(root.findall(ns + "link"), 1):
+        name = node.get("name")
+        if not name:
+            raise _malformed(source, f"<link> number {number} has no name")
+        if name in links:
+            raise _malformed(source, f"link {name!r} is declared twice")
+        links.append(name)
+    if not links:
+        raise _malformed(source, "no <link> elements")
+    joints: list[_Joint] = []
+    for number, node in enumerate(root.findall(ns + "joint"), 1):
+        joint = _parse_joint(source, node, number, ns, set(links))
+        if any(j.name == joint.name for j in joints):
+            raise _malformed(source, f"joint {joint.name!r} is declared twice")
+        joints.append(joint)
+    _check_tree(source, links, joints)
+    ignored = Counter(_local(node) for node in root if node.tag not in (ns + "link", ns + "joint"))
+    return _Kinematics(root.get("name"), links, joints, dict(ignored))
 
 
 def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
@@ -74,43 +285,53 @@ class RobotModel:
 
     def __init__(self, urdf_text: str, source: str, *, base: str | None = None, ee: str | None = None) -> None:
         import pytorch_kinematics as pk
-        from pytorch_kinematics.urdf_parser_py.urdf import URDF
 
         self.source = source
         self.urdf_sha256 = hashlib.sha256(urdf_text.encode()).hexdigest()
-        data = urdf_text.encode()
-        try:
-            urdf = URDF.from_xml_string(data)
-            chain = pk.build_chain_from_urdf(data)
-        except Exception as err:  # the parser raises bare Exceptions and assertion errors
-            msg = f"{source}: malformed URDF ({str(err).splitlines()[0] if str(err) else type(err).__name__})"
-            raise KinematicsError(msg) from None
-        links = {link.name for link in urdf.links}
+        kinematics = _parse_urdf(urdf_text, source)
+        links = set(kinematics.links)
         for name, role in ((base, "base"), (ee, "end-effector")):
             if name is not None and name not in links:
                 msg = f"{source}: {role} link {name!r} is not in the URDF (links: {', '.join(sorted(links))})"
                 raise KinematicsError(msg)
-        if ee is not None:
-            chain = pk.SerialChain(chain, ee, base or "")
-        elif base is not None:
+        if ee is None and base is not None:
             msg = "a sub-chain is named by both ends: give the `ee` link too"
             raise UsageError(msg, parameter="base", value=base)
+        leaves = kinematics.movable_leaves()
+        if not leaves:
+            msg = f"{source}: no movable joint (revolute, continuous or prismatic): nothing for the kinematics to move"
+            raise KinematicsError(msg)
+        if ee is None and len(leaves) > 1:
+            ends = f"the movable joints branch to {len(leaves)} ends ({', '.join(leaves)})"
+            msg = f"{source}: the end effector is ambiguous: {ends}; choose one with `ee`"
+            raise KinematicsError(msg)
+        if base is not None and ee is not None and base not in kinematics.ancestors(ee):
+            msg = f"{source}: base link {base!r} is not above end-effector link {ee!r} in the tree"
+            raise KinematicsError(msg)
+        chain = pk.build_chain_from_urdf(kinematics.xml())
+        if ee is not None:
+            chain = pk.SerialChain(chain, ee, base or "")
         self.chain: Any = chain
-        self.name = urdf.name
+        self.name = kinematics.name
         self.joint_names: list[str] = list(chain.get_joint_parameter_names())
-        joints_by_child = {j.child: j for j in urdf.joints}
+        if not self.joint_names:
+            relative = f" relative to base link {base!r}" if base else ""
+            msg = f"{source}: no movable joint moves end-effector link {ee!r}{relative}"
+            raise KinematicsError(msg)
+        joints_by_child = {j.child: j for j in kinematics.joints}
         self._frames: list[_Frame] = []
         for idx in range(chain._num_frames):
             name = chain.idx_to_frame[idx]
             parent = int(chain._direct_parent_idx[idx])
             kind = int(chain.joint_type_indices[idx])
             joint = int(chain.joint_indices[idx])
-            urdf_joint = joints_by_child.get(name) if parent >= 0 else None
+            urdf_joint = joints_by_child[name] if parent >= 0 else None
             rotation, translation = np.eye(3), np.zeros(3)
-            if urdf_joint is not None and urdf_joint.origin is not None:
-                rotation = _rpy_matrix(urdf_joint.origin.rpy or (0.0, 0.0, 0.0))
-                translation = np.asarray(urdf_joint.origin.xyz or (0.0, 0.0, 0.0), dtype=np.float64)
-            axis = np.asarray(urdf_joint.axis if urdf_joint is not None and urdf_joint.axis else (0, 0, 1), float)
+            axis = np.asarray(_DEFAULT_AXIS)
+            if urdf_joint is not None:
+                rotation = _rpy_matrix(urdf_joint.rpy)
+                translation = np.asarray(urdf_joint.xyz, dtype=np.float64)
+                axis = np.asarray(urdf_joint.axis, dtype=np.float64)
             basis_t = None
             if kind == _REVOLUTE and not np.allclose(axis / np.linalg.norm(axis), (0.0, 0.0, 1.0)):
                 basis = _axis_basis(axis)
@@ -119,9 +340,17 @@ class RobotModel:
         #: Frames of the raw state: the child link of every movable joint, in joint order.
         by_joint = {f.joint: f.name for f in self._frames if f.kind != _FIXED}
         self.frame_names: list[str] = [by_joint[j] for j in range(len(self.joint_names))]
-        self.ee_frame: str = ee or self.frame_names[-1]
+        self.ee_frame: str = ee or leaves[0]
         if self.ee_frame not in self.frame_names:
             self.frame_names.append(self.ee_frame)
+        #: One-line remarks for the user: what of the URDF was left out, what is read differently from ROS.
+        self.notes: list[str] = []
+        if kinematics.ignored:
+            counts = ", ".join(f"{count} <{tag}>" for tag, count in kinematics.ignored.items())
+            self.notes.append(f"{source}: kinematics reads links and joints only; left out {counts}")
+        mimic = [j.name for j in kinematics.joints if j.mimic and j.name in self.joint_names]
+        if mimic:
+            self.notes.append(f"{source}: mimic joints {', '.join(mimic)} are read as independent joint angles")
         self._constants: dict[torch.dtype, list[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]]]
         self._constants = {}
 
