@@ -234,8 +234,9 @@ def _parse_urdf(text: str, source: str) -> _Kinematics:
     if not links:
         raise _malformed(source, "no <link> elements")
     joints: list[_Joint] = []
+    declared = set(links)
     for number, node in enumerate(root.findall(ns + "joint"), 1):
-        joint = _parse_joint(source, node, number, ns, set(links))
+        joint = _parse_joint(source, node, number, ns, declared)
         if any(j.name == joint.name for j in joints):
             raise _malformed(source, f"joint {joint.name!r} is declared twice")
         joints.append(joint)
