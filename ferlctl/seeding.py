@@ -7,6 +7,7 @@
 |                     |                                        | simulated teacher                       |
 | ``Stream.traces``   | ``numpy.default_rng([seed, 1])``       | which traces a seed trains on           |
 | ``Stream.selection``| ``numpy.default_rng([seed, 2])``       | subspace selection's half split         |
+| ``Stream.pushes``   | ``numpy.default_rng([seed, 3])``       | the simulated person's push noise       |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
 
@@ -29,6 +30,7 @@ class Stream(IntEnum):
     main = 0
     traces = 1
     selection = 2
+    pushes = 3
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:

@@ -172,6 +172,7 @@ class Planner:
         dtype: torch.dtype = torch.float32,
     ) -> None:
         self.problem = problem or Problem()
+        self.reward = reward
         self.model = model or RobotModel.load(None, None)
         self.builder = RawStateBuilder(self.model, list(objects))
         self.layout = self.builder.layout
@@ -252,8 +253,11 @@ class Planner:
 
     # ---- solving ---- #
 
-    def plan(self, starts: np.ndarray, goals: np.ndarray, solver: Solver | None = None) -> PlanResult:
-        """Plan every (start, goal) pair (rad, ferlctl convention): straight-line start plus restarts."""
+    def plan(
+        self, starts: np.ndarray, goals: np.ndarray, solver: Solver | None = None, *, seed: np.ndarray | None = None
+    ) -> PlanResult:
+        """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
+        knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts."""
         solver = solver or Solver()
         start, goal = self._check(starts, "starts"), self._check(goals, "goals")
         if len(start) != len(goal):
@@ -262,7 +266,8 @@ class Planner:
         runs = solver.restarts + 1
         pairs, inner_count = len(start), self.problem.knots - 2
         straight = straight_line(start, goal, self.problem.knots)
-        initial = straight[:, 1:-1].unsqueeze(1).expand(pairs, runs, inner_count, self.joints).clone()
+        first = straight if seed is None else self._seed(seed, pairs)
+        initial = first[:, 1:-1].unsqueeze(1).expand(pairs, runs, inner_count, self.joints).clone()
         if solver.restarts:
             noise = np.random.default_rng(solver.seed).normal(
                 0.0, solver.restart_scale, (pairs, solver.restarts, inner_count, self.joints)
@@ -306,6 +311,13 @@ class Planner:
             raise KinematicsError(msg)
         if not np.isfinite(array).all():
             msg = f"{name}: row {int(np.argwhere(~np.isfinite(array))[0][0])} holds a non-finite joint angle"
+            raise KinematicsError(msg)
+        return torch.as_tensor(array, dtype=self.dtype)
+
+    def _seed(self, seed: np.ndarray, pairs: int) -> torch.Tensor:
+        array = np.asarray(seed, dtype=np.float64)
+        if array.shape != (pairs, self.problem.knots, self.joints) or not np.isfinite(array).all():
+            msg = f"seed: expected finite knots of shape ({pairs}, {self.problem.knots}, {self.joints}), got {array.shape}"
             raise KinematicsError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 

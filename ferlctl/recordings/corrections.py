@@ -1,0 +1,320 @@
+"""Correction recordings (schemas/corrections.md): the tracked arm, its sensed joint torques, the plans.
+
+A person pushes the arm while it executes a plan. The recording holds ``sensor_msgs/JointState`` with
+``position`` and ``effort`` (sensed joint torques, N m), each plan the robot starts executing as a
+``trajectory_msgs/JointTrajectory`` on ``/ferl/plan`` (header stamp = the moment execution starts),
+and optional JSON annotations (``{"event": "correction_session", "torque_baseline": [...]}``).
+A push is a run of samples whose torque minus the baseline exceeds the per-joint threshold on some
+joint while a plan executes (the authors' ``INTERACTION_TORQUE_EPSILON`` test); its torque samples
+are u_H. The writer here produces the same layout for the simulated person and the tests.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ferlctl.errors import RecordingError, UsageError
+from ferlctl.recordings.containers import open_recording
+from ferlctl.recordings.decode import LayoutError, decode_bulk
+from ferlctl.recordings.joints import JOINT_STATE, extract_joints
+from ferlctl.recordings.writers import ANNOTATION_TOPIC, DEFAULT_TOPIC
+from ferlctl.vocabulary import Format, Units
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from pathlib import Path
+
+    from rosbags.typesys.store import Typestore
+
+    from ferlctl.recordings.base import TopicData
+
+PLAN_TOPIC = "/ferl/plan"
+TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+STRING = "std_msgs/msg/String"
+SESSION_EVENT = "correction_session"
+#: The authors' per-joint interaction thresholds (N m), ``INTERACTION_TORQUE_EPSILON``.
+AUTHORS_EPSILON = (4.0, 5.0, 3.0, 4.0, 1.5, 1.5, 1.5)
+#: The authors' sensed-torque bias of their JACO2 (N m), ``INTERACTION_TORQUE_THRESHOLD``.
+AUTHORS_BASELINE = (0.88414821, 17.22751856, -0.40134936, 6.23537946, -0.90013662, 1.32379884, 0.10218059)
+
+
+@dataclass(frozen=True)
+class CorrectionOptions:
+    """Which topics hold what, and how a push is told apart: torque minus ``baseline`` above ``epsilon``
+    on some joint. ``baseline`` None: the session annotation's ``torque_baseline``, else zeros."""
+
+    topic: str | None = None
+    plan_topic: str = PLAN_TOPIC
+    annotations: str = ANNOTATION_TOPIC
+    baseline: tuple[float, ...] | None = None
+    epsilon: tuple[float, ...] = AUTHORS_EPSILON
+    fmt: Format | None = None
+
+
+@dataclass
+class Plan:
+    """A plan the robot executed: waypoints (N, J) rad at ``times`` (N,) s after ``start_ns``."""
+
+    waypoints: np.ndarray
+    times: np.ndarray
+    start_ns: int
+
+
+@dataclass
+class Push:
+    """One push: torque samples u_H (S, J) N m (baseline removed) at ``times`` (S,) s after the plan started."""
+
+    times: np.ndarray
+    torques: np.ndarray
+    start_ns: int
+    plan: Plan | None
+
+
+@dataclass
+class Correction:
+    """A correction recording read back: the tracked arm (M samples), its torques, plans and pushes."""
+
+    path: Path
+    joints: list[str]
+    times_ns: np.ndarray
+    positions: np.ndarray
+    efforts: np.ndarray
+    baseline: np.ndarray
+    plans: list[Plan]
+    pushes: list[Push]
+    session: dict[str, Any] = field(default_factory=dict)
+
+
+def _field(message: Any, name: str) -> Any:
+    return message[name] if isinstance(message, dict) else getattr(message, name)
+
+
+def _nanoseconds(stamp: Any) -> int:
+    """Nanoseconds of a Time/Duration message (or its JSON dict, ``nanosec`` or ROS1's ``nsec``)."""
+    if isinstance(stamp, dict):
+        return int(stamp["sec"]) * 1_000_000_000 + int(stamp.get("nanosec", stamp.get("nsec", 0)))
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def read_efforts(data: TopicData, names: list[str], path: Path) -> np.ndarray:
+    """(M, J) ``effort`` of JointState messages in the order of ``names``; raises when a message lacks them."""
+    if data.info.encoding == "json":
+        rows = []
+        for i, raw in enumerate(data.raws):
+            message = data.decode_one(raw)
+            lookup = dict(zip(message["name"], message.get("effort", []), strict=False))
+            if any(n not in lookup for n in names):
+                msg = f"{path}: {data.info.topic} message {i} has no effort for every joint"
+                raise RecordingError(msg)
+            rows.append([lookup[n] for n in names])
+        return np.asarray(rows, dtype=np.float64).reshape(len(data.raws), len(names))
+    assert data.typestore is not None
+    try:
+        groups = decode_bulk(data.typestore, data.info.msgtype, data.raws, data.info.encoding)
+    except LayoutError as err:
+        msg = f"{path}: {data.info.topic}: {err}"
+        raise RecordingError(msg) from None
+    efforts = np.empty((len(data.raws), len(names)))
+    for group in groups:
+        own = [group.layout.strings[f"name[{i}]"] for i in range(group.layout.sequence_lengths["name"])]
+        if group.layout.leaves["effort"].count != len(own):
+            msg = f"{path}: {data.info.topic} message {int(group.indices[0])} has no effort for every joint"
+            raise RecordingError(msg)
+        efforts[group.indices] = group.values("effort")[:, [own.index(n) for n in names]]
+    return efforts
+
+
+def _plans(data: TopicData, names: list[str], path: Path) -> list[Plan]:
+    plans = []
+    for raw, logged in zip(data.raws, data.log_times.tolist(), strict=True):
+        message = data.decode_one(raw)
+        joints = [str(n) for n in _field(message, "joint_names")]
+        if sorted(joints) != sorted(names):
+            msg = f"{path}: a plan on {data.info.topic} names joints {', '.join(joints)}, not the tracked ones"
+            raise RecordingError(msg)
+        points = list(_field(message, "points"))
+        waypoints = np.asarray([list(_field(p, "positions")) for p in points], dtype=np.float64)
+        times = np.asarray([_nanoseconds(_field(p, "time_from_start")) for p in points], dtype=np.float64) / 1e9
+        if len(points) < 2 or waypoints.shape[1] != len(names) or np.any(np.diff(times) <= 0):
+            msg = f"{path}: a plan on {data.info.topic} needs 2+ points with increasing times and every joint"
+            raise RecordingError(msg)
+        stamp = _nanoseconds(_field(_field(message, "header"), "stamp"))
+        plans.append(Plan(waypoints[:, [joints.index(n) for n in names]], times, stamp or int(logged)))
+    return plans
+
+
+def _session(data: TopicData | None) -> dict[str, Any]:
+    """The ``correction_session`` annotation (the last one), or {}."""
+    if data is None:
+        return {}
+    session: dict[str, Any] = {}
+    for raw in data.raws:
+        try:
+            event = json.loads(str(_field(data.decode_one(raw), "data")))
+        except json.JSONDecodeError:
+            continue  # free-text annotations are not ours
+        if isinstance(event, dict) and event.get("event") == SESSION_EVENT:
+            session = event
+    return session
+
+
+def _vector(values: Sequence[float] | None, joints: int, what: str) -> np.ndarray:
+    array = np.zeros(joints) if values is None else np.asarray(values, dtype=np.float64)
+    if array.shape != (joints,) or not np.isfinite(array).all():
+        raise UsageError(f"needs {joints} finite values", parameter=what, value=values)
+    return array
+
+
+def _pushes(
+    times: np.ndarray, torques: np.ndarray, epsilon: np.ndarray, plans: list[Plan]
+) -> list[Push]:
+    """Runs of above-threshold samples inside a plan's execution (the whole recording without plans)."""
+    starts = np.asarray([p.start_ns for p in plans], dtype=np.int64)
+    ends = starts + np.asarray([round(p.times[-1] * 1e9) for p in plans], dtype=np.int64)
+    owner = np.searchsorted(starts, times, side="right") - 1 if plans else np.zeros(len(times), np.int64)
+    executing = (owner >= 0) & (times <= ends[np.maximum(owner, 0)]) if plans else np.ones(len(times), bool)
+    active = executing & (np.abs(torques) > epsilon).any(1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(np.int8), [0]])))
+    origin = starts[np.maximum(owner, 0)] if plans else np.full(len(times), times[0])
+    pushes = []
+    for first, stop in zip(edges[::2], edges[1::2], strict=True):
+        run = slice(first, stop)
+        if plans and len(set(owner[run].tolist())) > 1:  # a push across a replan: split at the new plan
+            stop = first + int(np.argmax(owner[run] != owner[first]))
+            run = slice(first, stop)
+        plan = plans[int(owner[first])] if plans else None
+        pushes.append(Push((times[run] - origin[run]) / 1e9, torques[run], int(times[first]), plan))
+    return pushes
+
+
+def read_correction(path: Path, options: CorrectionOptions | None = None) -> Correction:
+    """Read a correction recording: the tracked joints and torques, the plans, and every push."""
+    options = options or CorrectionOptions()
+    recording = open_recording(path, options.fmt)
+    joint_topics = sorted(t for t, i in recording.topics.items() if i.msgtype == JOINT_STATE and i.count)
+    topic = options.topic or (joint_topics[0] if len(joint_topics) == 1 else None)
+    if topic is None or topic not in recording.topics:
+        listed = ", ".join(joint_topics) or "none"
+        msg = f"{path}: name the JointState topic with `topic` (JointState topics: {listed})"
+        raise UsageError(msg)
+    wanted = [topic] + [t for t in (options.plan_topic, options.annotations) if recording.topics.get(t)]
+    data = recording.read(wanted)
+    samples = extract_joints(data[topic], path, fields=None, units=Units.rad)
+    efforts = read_efforts(data[topic], samples.names, path)
+    times = samples.header_times if samples.header_times is not None else samples.log_times
+    plans = sorted(_plans(data[options.plan_topic], samples.names, path), key=lambda p: p.start_ns) if (
+        options.plan_topic in data
+    ) else []
+    session = _session(data.get(options.annotations))
+    joints = len(samples.names)
+    baseline = _vector(
+        options.baseline if options.baseline is not None else session.get("torque_baseline"), joints, "baseline"
+    )
+    epsilon = _vector(options.epsilon, joints, "epsilon")
+    torques = efforts - baseline
+    pushes = _pushes(times.astype(np.int64), torques, epsilon, plans)
+    return Correction(path, samples.names, times, samples.positions, efforts, baseline, plans, pushes, session)
+
+
+# ---- writing (the simulated person, tests) ---- #
+
+
+@dataclass
+class CorrectionSession:
+    """What to record: tracked positions and sensed torques (M, J) at ``times_ns`` (M,), the plans the
+    robot executed, JSON annotation events (time, dict) and provenance (MCAP metadata / rosbag2 custom data)."""
+
+    joints: list[str]
+    times_ns: np.ndarray
+    positions: np.ndarray
+    efforts: np.ndarray
+    plans: list[Plan]
+    events: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    provenance: dict[str, str] = field(default_factory=dict)
+
+
+def _messages(store: Typestore, session: CorrectionSession) -> list[tuple[int, str, str, Any]]:
+    """(time, topic, type, message) of the whole session in time order."""
+    types = store.types
+
+    def header(stamp: int) -> Any:
+        time = types["builtin_interfaces/msg/Time"](sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)
+        return types["std_msgs/msg/Header"](stamp=time, frame_id="")
+
+    def duration(seconds: float) -> Any:
+        ns = round(seconds * 1e9)
+        return types["builtin_interfaces/msg/Duration"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    empty = np.empty(0)
+    out: list[tuple[int, str, str, Any]] = []
+    for plan in session.plans:
+        points = [
+            types["trajectory_msgs/msg/JointTrajectoryPoint"](
+                positions=q, velocities=empty, accelerations=empty, effort=empty, time_from_start=duration(t)
+            )
+            for q, t in zip(plan.waypoints.astype(np.float64), plan.times.tolist(), strict=True)
+        ]
+        message = types[TRAJECTORY](header=header(plan.start_ns), joint_names=list(session.joints), points=points)
+        out.append((plan.start_ns, PLAN_TOPIC, TRAJECTORY, message))
+    out += [(t, ANNOTATION_TOPIC, STRING, types[STRING](data=json.dumps(e))) for t, e in session.events]
+    for stamp, q, u in zip(session.times_ns.tolist(), session.positions, session.efforts, strict=True):
+        message = types[JOINT_STATE](
+            header=header(stamp), name=list(session.joints), position=q.astype(np.float64), velocity=empty,
+            effort=u.astype(np.float64),
+        )
+        out.append((stamp, DEFAULT_TOPIC, JOINT_STATE, message))
+    return sorted(out, key=lambda m: (m[0], m[1] == DEFAULT_TOPIC))
+
+
+def write_correction(path: Path, session: CorrectionSession, fmt: Format = Format.mcap) -> None:
+    """Write a correction session as a ROS1 bag, a rosbag2 (mcap storage) directory or an MCAP file (CDR)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    messages = _messages(store, session)
+    topics = {topic: msgtype for _, topic, msgtype, _ in messages}
+    if fmt is Format.mcap:
+        _write_mcap(path, store, topics, messages, session.provenance)
+        return
+    if fmt is Format.ros1:
+        from rosbags.rosbag1 import Writer as Ros1Writer
+
+        with Ros1Writer(path) as writer:
+            connections = {t: writer.add_connection(t, m, typestore=store) for t, m in topics.items()}
+            for stamp, topic, msgtype, message in messages:
+                writer.write(connections[topic], stamp, store.serialize_ros1(message, msgtype))
+        return
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as bag:
+        for key, value in session.provenance.items():
+            bag.set_custom_data(f"ferlctl.{key}", value)
+        links = {t: bag.add_connection(t, m, typestore=store) for t, m in topics.items()}
+        for stamp, topic, msgtype, message in messages:
+            bag.write(links[topic], stamp, store.serialize_cdr(message, msgtype))
+
+
+def _write_mcap(
+    path: Path, store: Typestore, topics: dict[str, str], messages: list[tuple[int, str, str, Any]],
+    provenance: dict[str, str],
+) -> None:
+    from mcap.writer import Writer
+
+    with path.open("wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="ferlctl")
+        channels: dict[str, int] = {}
+        for topic, msgtype in topics.items():
+            text, _ = store.generate_msgdef(msgtype, ros_version=2)
+            schema = writer.register_schema(msgtype, "ros2msg", text.encode())
+            channels[topic] = writer.register_channel(topic, "cdr", schema)
+        for seq, (stamp, topic, msgtype, message) in enumerate(messages):
+            data = bytes(store.serialize_cdr(message, msgtype))
+            writer.add_message(channels[topic], log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+        if provenance:
+            writer.add_metadata("ferlctl", provenance)
+        writer.finish()  # type: ignore[no-untyped-call]
