@@ -317,7 +317,8 @@ class Planner:
     def _seed(self, seed: np.ndarray, pairs: int) -> torch.Tensor:
         array = np.asarray(seed, dtype=np.float64)
         if array.shape != (pairs, self.problem.knots, self.joints) or not np.isfinite(array).all():
-            msg = f"seed: expected finite knots of shape ({pairs}, {self.problem.knots}, {self.joints}), got {array.shape}"
+            expected = (pairs, self.problem.knots, self.joints)
+            msg = f"seed: expected finite knots of shape {expected}, got {array.shape}"
             raise KinematicsError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 

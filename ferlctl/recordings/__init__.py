@@ -5,6 +5,8 @@ from __future__ import annotations
 from ferlctl._lazy import lazy
 
 __all__ = [
+    "Correction",
+    "CorrectionOptions",
     "FieldSpec",
     "IngestOptions",
     "IngestResult",
@@ -16,6 +18,8 @@ __all__ = [
     "expand_inputs",
     "ingest",
     "open_recording",
+    "read_correction",
+    "write_correction",
     "write_mcap",
     "write_ros1",
     "write_rosbag2",
@@ -37,5 +41,9 @@ __getattr__ = lazy(
         "write_mcap": "writers",
         "write_ros1": "writers",
         "write_rosbag2": "writers",
+        "Correction": "corrections",
+        "CorrectionOptions": "corrections",
+        "read_correction": "corrections",
+        "write_correction": "corrections",
     },
 )

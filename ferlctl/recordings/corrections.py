@@ -96,7 +96,7 @@ def _field(message: Any, name: str) -> Any:
 def _nanoseconds(stamp: Any) -> int:
     """Nanoseconds of a Time/Duration message (or its JSON dict, ``nanosec`` or ROS1's ``nsec``)."""
     if isinstance(stamp, dict):
-        return int(stamp["sec"]) * 1_000_000_000 + int(stamp.get("nanosec", stamp.get("nsec", 0)))
+        return int(stamp["sec"]) * 1_000_000_000 + int(stamp["nanosec"] if "nanosec" in stamp else stamp["nsec"])
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
@@ -169,25 +169,21 @@ def _vector(values: Sequence[float] | None, joints: int, what: str) -> np.ndarra
     return array
 
 
-def _pushes(
-    times: np.ndarray, torques: np.ndarray, epsilon: np.ndarray, plans: list[Plan]
-) -> list[Push]:
+def _pushes(times: np.ndarray, torques: np.ndarray, epsilon: np.ndarray, plans: list[Plan]) -> list[Push]:
     """Runs of above-threshold samples inside a plan's execution (the whole recording without plans)."""
     starts = np.asarray([p.start_ns for p in plans], dtype=np.int64)
     ends = starts + np.asarray([round(p.times[-1] * 1e9) for p in plans], dtype=np.int64)
     owner = np.searchsorted(starts, times, side="right") - 1 if plans else np.zeros(len(times), np.int64)
     executing = (owner >= 0) & (times <= ends[np.maximum(owner, 0)]) if plans else np.ones(len(times), bool)
     active = executing & (np.abs(torques) > epsilon).any(1)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(np.int8), [0]])))
+    continues = np.concatenate([[False], active[:-1] & (owner[1:] == owner[:-1])])  # a replan starts a new push
+    labels = np.cumsum(active & ~continues)
     origin = starts[np.maximum(owner, 0)] if plans else np.full(len(times), times[0])
     pushes = []
-    for first, stop in zip(edges[::2], edges[1::2], strict=True):
-        run = slice(first, stop)
-        if plans and len(set(owner[run].tolist())) > 1:  # a push across a replan: split at the new plan
-            stop = first + int(np.argmax(owner[run] != owner[first]))
-            run = slice(first, stop)
-        plan = plans[int(owner[first])] if plans else None
-        pushes.append(Push((times[run] - origin[run]) / 1e9, torques[run], int(times[first]), plan))
+    for label in range(1, int(labels[-1]) + 1 if len(labels) else 1):
+        run = np.flatnonzero(active & (labels == label))
+        plan = plans[int(owner[run[0]])] if plans else None
+        pushes.append(Push((times[run] - origin[run]) / 1e9, torques[run], int(times[run[0]]), plan))
     return pushes
 
 
@@ -206,9 +202,11 @@ def read_correction(path: Path, options: CorrectionOptions | None = None) -> Cor
     samples = extract_joints(data[topic], path, fields=None, units=Units.rad)
     efforts = read_efforts(data[topic], samples.names, path)
     times = samples.header_times if samples.header_times is not None else samples.log_times
-    plans = sorted(_plans(data[options.plan_topic], samples.names, path), key=lambda p: p.start_ns) if (
-        options.plan_topic in data
-    ) else []
+    plans = (
+        sorted(_plans(data[options.plan_topic], samples.names, path), key=lambda p: p.start_ns)
+        if (options.plan_topic in data)
+        else []
+    )
     session = _session(data.get(options.annotations))
     joints = len(samples.names)
     baseline = _vector(
@@ -263,7 +261,10 @@ def _messages(store: Typestore, session: CorrectionSession) -> list[tuple[int, s
     out += [(t, ANNOTATION_TOPIC, STRING, types[STRING](data=json.dumps(e))) for t, e in session.events]
     for stamp, q, u in zip(session.times_ns.tolist(), session.positions, session.efforts, strict=True):
         message = types[JOINT_STATE](
-            header=header(stamp), name=list(session.joints), position=q.astype(np.float64), velocity=empty,
+            header=header(stamp),
+            name=list(session.joints),
+            position=q.astype(np.float64),
+            velocity=empty,
             effort=u.astype(np.float64),
         )
         out.append((stamp, DEFAULT_TOPIC, JOINT_STATE, message))
@@ -299,7 +300,10 @@ def write_correction(path: Path, session: CorrectionSession, fmt: Format = Forma
 
 
 def _write_mcap(
-    path: Path, store: Typestore, topics: dict[str, str], messages: list[tuple[int, str, str, Any]],
+    path: Path,
+    store: Typestore,
+    topics: dict[str, str],
+    messages: list[tuple[int, str, str, Any]],
     provenance: dict[str, str],
 ) -> None:
     from mcap.writer import Writer

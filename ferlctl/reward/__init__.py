@@ -1,10 +1,34 @@
-"""Reward artefacts (REWARD.json terms and their differentiable cost); corrections and IRL to come."""
+"""Reward artefacts (REWARD.json terms, their differentiable cost) and learning from corrections; IRL to come."""
 
 from __future__ import annotations
 
 from ferlctl._lazy import lazy
 
-__all__ = ["Reward", "RewardCost", "Term", "build_cost", "make_reward", "make_term", "read_reward", "write_reward"]
+__all__ = [
+    "Belief",
+    "Confidence",
+    "CorrectOptions",
+    "Deformation",
+    "FeatureSums",
+    "Gradient",
+    "Reward",
+    "RewardCost",
+    "Rule",
+    "Step",
+    "Term",
+    "belief",
+    "build_cost",
+    "confidence",
+    "correct",
+    "correct_recording",
+    "expand",
+    "make_reward",
+    "make_term",
+    "read_reward",
+    "simplex_grid",
+    "update_weights",
+    "write_reward",
+]
 __getattr__ = lazy(
     __name__,
     {
@@ -16,5 +40,20 @@ __getattr__ = lazy(
         "make_term": "terms",
         "read_reward": "terms",
         "write_reward": "terms",
+        "CorrectOptions": "correct",
+        "Step": "correct",
+        "correct": "correct",
+        "correct_recording": "correct",
+        "expand": "correct",
+        "Rule": "corrections",
+        "Deformation": "corrections",
+        "FeatureSums": "corrections",
+        "update_weights": "corrections",
+        "Confidence": "confidence",
+        "Gradient": "confidence",
+        "Belief": "confidence",
+        "belief": "confidence",
+        "confidence": "confidence",
+        "simplex_grid": "confidence",
     },
 )

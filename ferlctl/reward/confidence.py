@@ -73,8 +73,13 @@ def _residuals(sums: FeatureSums, waypoints: torch.Tensor, row: torch.Tensor, u:
 
 
 def _levenberg_marquardt(
-    sums: FeatureSums, waypoints: torch.Tensor, row: torch.Tensor, start: torch.Tensor, target: torch.Tensor,
-    lam: float, iterations: int,
+    sums: FeatureSums,
+    waypoints: torch.Tensor,
+    row: torch.Tensor,
+    start: torch.Tensor,
+    target: torch.Tensor,
+    lam: float,
+    iterations: int,
 ) -> torch.Tensor:
     """Minimise ||u_i||^2 + lam r_i(u_i)^2 for all features at once; the Gauss-Newton system
     ((1 + mu) I + lam J J^T) d = -(u + lam r J) is solved in closed form (Sherman-Morrison)."""
@@ -108,7 +113,11 @@ def _levenberg_marquardt(
 
 
 def _authors_lbfgsb(
-    sums: FeatureSums, waypoints: torch.Tensor, row: torch.Tensor, start: torch.Tensor, target: torch.Tensor,
+    sums: FeatureSums,
+    waypoints: torch.Tensor,
+    row: torch.Tensor,
+    start: torch.Tensor,
+    target: torch.Tensor,
     lam: float,
 ) -> torch.Tensor:
     """The authors' call per feature: scipy L-BFGS-B from u_H with ``jac = 2u`` (the penalty's gradient left out)."""

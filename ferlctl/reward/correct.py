@@ -117,8 +117,13 @@ def correct(
 
     def judge(judged: Planner) -> Confidence:
         return confidence(
-            FeatureSums(judged), waypoints, rows[0], torques[0],
-            lam=options.lam, threshold=options.threshold, gradient=options.gradient,
+            FeatureSums(judged),
+            waypoints,
+            rows[0],
+            torques[0],
+            lam=options.lam,
+            threshold=options.threshold,
+            gradient=options.gradient,
         )
 
     verdict = judge(planner)
@@ -140,8 +145,16 @@ def correct(
         total = scorer.score(np.stack([tau, replanned.waypoints[0]])).total
         scores = (float(total[0]), float(total[1]))
     return Step(
-        updated, reward.weights(), updated.weights(), list(sums.names), change, verdict, expanded, tau,
-        replanned, *scores,
+        updated,
+        reward.weights(),
+        updated.weights(),
+        list(sums.names),
+        change,
+        verdict,
+        expanded,
+        tau,
+        replanned,
+        *scores,
     )
 
 

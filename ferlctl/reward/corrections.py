@@ -110,7 +110,9 @@ class FeatureSums:
         return torch.cat([state, path], 1)[:, self._order].reshape(*lead, len(self.names))
 
 
-def feature_change(sums: FeatureSums, waypoints: torch.Tensor, rows: torch.Tensor, torques: torch.Tensor) -> torch.Tensor:
+def feature_change(
+    sums: FeatureSums, waypoints: torch.Tensor, rows: torch.Tensor, torques: torch.Tensor
+) -> torch.Tensor:
     """dPhi = Phi(tau_H) - Phi(tau) of each torque sample: (S, K)."""
     with torch.no_grad():
         return sums(deform(waypoints, rows, torques)) - sums(waypoints)

@@ -4,12 +4,26 @@ from __future__ import annotations
 
 from ferlctl._lazy import lazy
 
-__all__ = ["TeacherStyle", "simulate_recording", "simulate_traces"]
+__all__ = [
+    "TASKS",
+    "PusherStyle",
+    "TeacherStyle",
+    "simulate_corrections",
+    "simulate_push",
+    "simulate_recording",
+    "simulate_traces",
+    "teach",
+]
 __getattr__ = lazy(
     __name__,
     {
         "TeacherStyle": "traces",
         "simulate_recording": "traces",
         "simulate_traces": "traces",
+        "TASKS": "corrections",
+        "PusherStyle": "corrections",
+        "simulate_corrections": "corrections",
+        "simulate_push": "corrections",
+        "teach": "corrections",
     },
 )

@@ -86,7 +86,11 @@ class SimulatedPush:
 
 
 def choose_push(
-    ground_truth: Planner, waypoints: np.ndarray, style: PusherStyle, deformation: Deformation, rng_: np.random.Generator
+    ground_truth: Planner,
+    waypoints: np.ndarray,
+    style: PusherStyle,
+    deformation: Deformation,
+    rng_: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Push times (S,) and torques (S, J) against the steepest ground-truth cost gradient of a deformation."""
     problem = ground_truth.problem
@@ -115,8 +119,14 @@ def choose_push(
 
 
 def _session(
-    plan: np.ndarray, problem: Problem, times: np.ndarray, torques: np.ndarray, style: PusherStyle,
-    joints: list[str], rng_: np.random.Generator, annotation: dict[str, object],
+    plan: np.ndarray,
+    problem: Problem,
+    times: np.ndarray,
+    torques: np.ndarray,
+    style: PusherStyle,
+    joints: list[str],
+    rng_: np.random.Generator,
+    annotation: dict[str, object],
 ) -> CorrectionSession:
     """The recorded timeline: 1 s still at the start, the plan (yielding while pushed), 1 s still at the goal."""
     start_ns = 1_600_000_000_000_000_000
@@ -151,13 +161,29 @@ def simulate_push(
     record: dict[str, str] | None = None,
 ) -> SimulatedPush:
     """Push once against executed ``plan`` (N, J) toward lower ground-truth cost; write the recording."""
-    return _push(output, model, objects, plan, ground_truth, rng(seed, Stream.pushes), style or PusherStyle(), fmt,
-                 {"seed": str(seed), **(record or {})})
+    return _push(
+        output,
+        model,
+        objects,
+        plan,
+        ground_truth,
+        rng(seed, Stream.pushes),
+        style or PusherStyle(),
+        fmt,
+        {"seed": str(seed), **(record or {})},
+    )
 
 
 def _push(
-    output: Path, model: RobotModel, objects: Objects, plan: np.ndarray, ground_truth: Reward,
-    generator: np.random.Generator, style: PusherStyle, fmt: Format, record: dict[str, str],
+    output: Path,
+    model: RobotModel,
+    objects: Objects,
+    plan: np.ndarray,
+    ground_truth: Reward,
+    generator: np.random.Generator,
+    style: PusherStyle,
+    fmt: Format,
+    record: dict[str, str],
 ) -> SimulatedPush:
     planner = Planner(ground_truth, objects, model=model, dtype=torch.float64)
     times, torques = choose_push(planner, plan, style, Deformation(), generator)
@@ -205,8 +231,12 @@ def simulate_corrections(
     output.mkdir(parents=True, exist_ok=True)
     suffix = {Format.mcap: ".mcap", Format.ros1: ".bag", Format.ros2: ""}[fmt]
     record = {
-        "stage": "simulate corrections", "ferlctl_version": __version__, "task": str(task), "seed": str(seed),
-        "robot": model.source, "scene": scene.source or "",
+        "stage": "simulate corrections",
+        "ferlctl_version": __version__,
+        "task": str(task),
+        "seed": str(seed),
+        "robot": model.source,
+        "scene": scene.source or "",
     }
     generator = rng(seed, Stream.pushes)
     truth = chosen.ground_truth()
@@ -252,7 +282,8 @@ def teach(
         scorer.score(scorer.plan(plans[:, 0], plans[:, -1]).waypoints).total, scorer.score(plans).total
     )
     generator = rng(seed, Stream.pushes)
-    reward, pending = task.initial(), feature or task.unknown
+    reward = task.initial()
+    pending: str | Path | None = feature or task.unknown
     steps: list[Step] = []
     satisfied: list[int] = []
     directory.mkdir(parents=True, exist_ok=True)

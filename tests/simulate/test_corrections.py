@@ -1,0 +1,68 @@
+"""The simulated person on the paper's tasks: unexplained pushes, expansion, and the weights reached."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ferlctl.kinematics.model import RobotModel
+from ferlctl.recordings.corrections import read_correction
+from ferlctl.reward.correct import correct
+from ferlctl.scene import load_scene
+from ferlctl.simulate.corrections import TASKS, simulate_corrections, teach, worst_plans
+from tests.reward.make_feature import LAPTOP_SCENE
+
+SCENE = load_scene(LAPTOP_SCENE)
+
+
+@pytest.fixture(scope="module")
+def model() -> RobotModel:
+    return RobotModel.load()
+
+
+def test_task_1_push_is_unexplained_until_the_laptop_feature_is_added(model: RobotModel, tmp_path: Path) -> None:
+    task = TASKS[1]
+    (sim,) = simulate_corrections(tmp_path, model, SCENE, 1, 1, seed=0)
+    (push,) = read_correction(sim.path).pushes
+    step = correct(task.initial(), SCENE.objects, push, model=model, feature="laptop", ground_truth=task.ground_truth())
+    assert not step.explained
+    assert (step.confidence.beta < 1.0).all()  # coffee and table cannot explain it
+    assert step.expanded == "laptop"
+    assert step.before["laptop"] == 0.0
+    assert step.after["laptop"] > 0
+    assert step.after["table"] == 10.0
+    assert step.ground_truth_after is not None
+    assert step.ground_truth_before is not None
+    assert step.ground_truth_after < step.ground_truth_before
+
+
+@pytest.mark.parametrize(
+    "task",
+    [
+        1,
+        pytest.param(
+            2,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="rule max spends pushes on coffee (largest |dPhi|, clipped at 0): table reaches only ~3.8",
+            ),
+        ),
+        3,
+    ],
+)
+def test_a_session_reaches_known_to_learned_near_one_and_never_raises_the_cost(
+    model: RobotModel, tmp_path: Path, task: int
+) -> None:
+    chosen = TASKS[task]
+    plans = worst_plans(model, SCENE.objects, chosen, 3, seed=1, candidates=16)
+    lesson = teach(tmp_path, model, SCENE.objects, chosen, plans, seed=1)
+    assert lesson.steps
+    assert not lesson.steps[0].explained
+    moved = [s for s in lesson.steps if s.before != s.after]
+    assert all(s.ground_truth_after <= s.ground_truth_before for s in moved)  # type: ignore[operator]
+    weights = lesson.reward.weights()
+    ratio = weights[chosen.known] / weights[chosen.unknown]
+    assert 0.5 <= ratio <= 2.0, weights
+    assert np.isfinite(list(weights.values())).all()
