@@ -150,7 +150,7 @@ def build_states(
     progress: Progress = SILENT,
 ) -> StatesResult:
     """Raw states of every row of a traces table, keyed by its trace/step columns."""
-    if "states" in meta or meta["dataset"].get("schema") != "ferlctl.traces":
+    if "states" in meta:
         msg = f"{where}: a states artefact, not traces from ingest"
         raise KinematicsError(msg)
     dataset, traces = meta["dataset"], meta["traces"]

@@ -52,7 +52,7 @@ def test_bad_inputs_give_one_line_errors(tmp_path: Path) -> None:
     pq.write_table(table.replace_schema_metadata(meta), lacking)
     assert_user_error(run_cli("states", lacking, "--urdf", toy, "-o", out), 1, "no position for human", "--scene")
     assert not out.exists()
-    assert_user_error(run_cli("states", tmp_path / "missing.parquet", "-o", out), 1, "no such traces file")
+    assert_user_error(run_cli("states", tmp_path / "missing.parquet", "-o", out), 2, "no such traces file")
     with pytest.raises(KinematicsError, match="expected joint angles"):
         RobotModel.load().frames(torch.zeros(2, 6))
 

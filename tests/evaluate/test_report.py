@@ -109,7 +109,7 @@ def test_evaluate_bad_input(table_run: tuple[Path, list[Path], Path], tmp_path: 
     )
     assert_user_error(
         run_cli("evaluate", tmp_path / "nothing", "--gt", "table", "--testset", testset, "-o", tmp_path / "r"),
-        1,
+        2,  # a missing input is a usage error in every command
         "no such feature",
     )
     bare = tmp_path / "bare.parquet"

@@ -1,0 +1,128 @@
+"""``ferlctl correct`` (Algorithm 1's update from physical corrections) and ``ferlctl simulate corrections``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ferlctl.cli.options import ForceOption, SceneOption, claim
+from ferlctl.vocabulary import Format
+
+#: Exit status of ``correct`` when a push is unexplained by the reward's features (Algorithm 1: ask for traces).
+UNEXPLAINED = 3
+
+
+def correct(
+    reward: Annotated[Path, typer.Argument(metavar="REWARD", help="The robot's REWARD.json.")],
+    correction: Annotated[
+        Path, typer.Argument(metavar="CORRECTION", help="A correction recording (JointState position + effort).")
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="FILE", help="Updated REWARD.json to write.")],
+    scene: SceneOption = None,
+    expand: Annotated[
+        Path | None,
+        typer.Option(metavar="DIR", help="A learned FEATURE_DIR to add at weight 0 when a push is unexplained."),
+    ] = None,
+    truth: Annotated[
+        Path | None, typer.Option(metavar="FILE", help="The person's REWARD.json, to score plans before and after.")
+    ] = None,
+    rule: Annotated[
+        str, typer.Option(metavar="max|all", help="Update only the largest feature change, or all.")
+    ] = "max",
+    force: ForceOption = False,
+) -> None:
+    """Update a reward's weights from the pushes in a recording; exit 3 when a push is unexplained."""
+    from ferlctl.cli import display
+    from ferlctl.errors import UsageError
+    from ferlctl.recordings.corrections import read_correction
+    from ferlctl.reward.confidence import THRESHOLD
+    from ferlctl.reward.correct import CorrectOptions, correct_recording
+    from ferlctl.reward.corrections import Rule
+    from ferlctl.reward.terms import read_reward, write_reward
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import load_scene
+
+    claim(output, "ferlctl.reward", [reward, correction, scene, expand, truth], force=force)
+    set_threads(1)
+    if rule not in set(Rule):
+        raise UsageError("choose max or all", parameter="rule", value=rule)
+    options = CorrectOptions(rule=Rule(rule))
+    objects = load_scene(scene).objects if scene else {}
+    steps = correct_recording(
+        read_reward(reward),
+        objects,
+        read_correction(correction),
+        options,
+        feature=expand,
+        ground_truth=read_reward(truth) if truth else None,
+    )
+    display.table(
+        f"{correction}: {len(steps)} push(es)",
+        ("push", "beta-hat per feature", "explained", "weights after", "true cost before -> after"),
+        (
+            (
+                str(i),
+                ", ".join(f"{n} {b:.3g}" for n, b in zip(s.confidence.names, s.confidence.beta, strict=True)),
+                "yes" if s.confidence.explained else f"no{' (added ' + s.expanded + ')' if s.expanded else ''}",
+                ", ".join(f"{n} {w:.3g}" for n, w in s.after.items()),
+                f"{s.ground_truth_before:.4g} -> {s.ground_truth_after:.4g}"
+                if s.ground_truth_before is not None
+                else "-",
+            )
+            for i, s in enumerate(steps)
+        ),
+    )
+    unexplained = [i for i, s in enumerate(steps) if not s.confidence.explained and not s.expanded]
+    if unexplained:
+        display.error(
+            f"push {unexplained[0]} is not explained by the reward's features (every beta-hat below {THRESHOLD:g}): "
+            "teach the missing feature with feature traces, learn it (ferlctl learn-feature), and rerun with "
+            "--expand FEATURE_DIR; nothing was written"
+        )
+        raise typer.Exit(UNEXPLAINED)
+    write_reward(output, steps[-1].reward)
+    display.out.print(f"written: {output}")
+
+
+def simulate_corrections(
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder of correction recordings.")],
+    task: Annotated[
+        int, typer.Option(metavar="1|2|3", help="The paper's task: 1 laptop, 2 table, 3 proxemics unknown.")
+    ],
+    scene: SceneOption = None,
+    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of pushes (one recording each).")] = 3,
+    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the pairs and the pushes.")] = 0,
+    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
+    force: ForceOption = False,
+) -> None:
+    """A simulated person pushes the robot toward the true reward; writes recordings and both rewards."""
+    from ferlctl.artefacts import provenance, staged_path, write_json
+    from ferlctl.cli import display
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.reward.terms import write_reward
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import Scene, load_scene
+    from ferlctl.simulate.corrections import TASKS
+    from ferlctl.simulate.corrections import simulate_corrections as run
+
+    claim(output, "ferlctl.corrections", [scene], force=force)
+    set_threads(1)
+    loaded = load_scene(scene) if scene else Scene({})
+    with staged_path(output) as target:
+        pushes = run(target, RobotModel.load(None, None), loaded, task, count, seed=seed, fmt=fmt)
+        write_reward(target / "initial.json", TASKS[task].initial())
+        write_reward(target / "truth.json", TASKS[task].ground_truth())
+        manifest = {
+            "schema": "ferlctl.corrections",
+            "recordings": sorted(p.name for p in target.iterdir() if p.name.startswith("correction-")),
+            "provenance": provenance(
+                "simulate corrections", [p for p in (scene,) if p], {"task": task, "n": count, "seed": seed}
+            ),
+        }
+        write_json(target / "corrections.json", manifest)
+    display.out.print(
+        f"{output}: {len(pushes)} correction recording(s) of task {task}; the robot's reward initial.json, "
+        "the person's truth.json"
+    )
