@@ -109,6 +109,10 @@ def main() -> None:
     signal.signal(signal.SIGTERM, _terminate)
     try:
         app()  # standalone: usage errors exit 2 with click's message
+    except SystemExit as done:
+        if done.code in (0, None):
+            display.flush_success_notes()
+        raise
     except FerlError as err:
         display.error(message(err))
         sys.exit(err.exit_code)

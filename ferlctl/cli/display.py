@@ -83,6 +83,21 @@ def warning(text: str) -> None:
     console.print(Text.assemble(("warning: ", "yellow"), text))
 
 
+_pending: list[str] = []
+
+
+def on_success(text: str) -> None:
+    """A note that holds only if the command succeeds (what its output replaced): shown at the end."""
+    _pending.append(text)
+
+
+def flush_success_notes() -> None:
+    """Show the notes of a command that succeeded."""
+    for text in _pending:
+        note(text)
+    _pending.clear()
+
+
 def error(text: str) -> None:
     """The one line of a failed command, on stderr."""
     console.print(Text.assemble(("error: ", "bold red"), text), soft_wrap=True)

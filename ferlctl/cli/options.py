@@ -140,4 +140,4 @@ def claim(output: Path, kind: str, inputs: list[Path | None], *, force: bool = F
 
     replaced = claim_output(output, kind, [p for p in inputs if p is not None], force=force)
     if replaced:
-        display.note(f"replacing the existing {replaced}")
+        display.on_success(f"replaced the existing {replaced}")

@@ -70,12 +70,12 @@ def test_replacing_another_shape_needs_force_and_is_reported(chain: dict[str, Pa
     assert (target / "seed-1").is_dir()
     forced = run_cli(*learn, "--force", "-o", target)
     assert forced.code == 0, forced.stderr
-    assert "replacing the existing ensemble" in forced.stderr
+    assert "replaced the existing ensemble" in forced.stderr
     assert (target / "feature.json").is_file()
     assert not (target / "seed-1").exists()
     again = run_cli(*learn, "-o", target)  # same kind: the -o convention, said in the summary
     assert again.code == 0
-    assert "replacing the existing feature" in again.stderr
+    assert "replaced the existing feature" in again.stderr
 
 
 def test_unwritable_places_give_one_line(chain: dict[str, Path], tmp_path: Path) -> None:
