@@ -108,14 +108,28 @@ def _string(store: Typestore, text: str) -> Any:
 
 
 def write_ros1(
-    path: Path, session: Session, *, topic: str = DEFAULT_TOPIC, joint_angles: bool = False, annotations: bool = True
+    path: Path,
+    session: Session,
+    *,
+    topic: str = DEFAULT_TOPIC,
+    joint_angles: bool = False,
+    annotations: bool = True,
+    compression: str = "none",
+    chunk_size: int = 1 << 20,
 ) -> None:
-    """A ROS1 bag of JointState (radians) or, with ``joint_angles``, Kinova JointAngles (degrees)."""
+    """A ROS1 bag of JointState (radians) or, with ``joint_angles``, Kinova JointAngles (degrees).
+
+    ``compression`` is none, bz2 or lz4; ``chunk_size`` (bytes) bounds each chunk before compression.
+    """
     from rosbags.rosbag1 import Writer
 
     store = _typestore()
     msgtype = "kinova_msgs/msg/JointAngles" if joint_angles else "sensor_msgs/msg/JointState"
-    with Writer(path) as writer:
+    writer = Writer(path)
+    writer.chunk_threshold = chunk_size
+    if compression != "none":
+        writer.set_compression(Writer.CompressionFormat[compression.upper()])
+    with writer:
         conn = writer.add_connection(topic, msgtype, typestore=store)
         notes = writer.add_connection(ANNOTATION_TOPIC, "std_msgs/msg/String", typestore=store) if annotations else None
         for stamp, q, text in _interleaved(session, annotations=annotations):
@@ -156,14 +170,24 @@ def write_rosbag2(
 
 
 def write_mcap(
-    path: Path, session: Session, *, encoding: str = "cdr", topic: str = DEFAULT_TOPIC, annotations: bool = True
+    path: Path,
+    session: Session,
+    *,
+    encoding: str = "cdr",
+    topic: str = DEFAULT_TOPIC,
+    annotations: bool = True,
+    compression: str = "zstd",
+    chunk_size: int = 1 << 20,
 ) -> None:
-    """A plain MCAP file (ros2 profile; CDR with ros2msg schemas, or JSON with JSON schemas)."""
-    from mcap.writer import Writer
+    """A plain MCAP file (ros2 profile; CDR with ros2msg schemas, or JSON with JSON schemas).
+
+    ``compression`` (none, lz4 or zstd) and ``chunk_size`` (bytes) shape its chunks.
+    """
+    from mcap.writer import CompressionType, Writer
 
     store = _typestore()
     with path.open("wb") as handle:
-        writer = Writer(handle)
+        writer = Writer(handle, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
         writer.start(profile="ros2" if encoding == "cdr" else "", library="ferlctl")
         if encoding == "cdr":
             js_text, _ = store.generate_msgdef("sensor_msgs/msg/JointState", ros_version=2)
