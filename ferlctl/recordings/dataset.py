@@ -18,7 +18,7 @@ from ferlctl.vocabulary import Order, TimeBasis
 
 if TYPE_CHECKING:
     from ferlctl.progress import Progress
-    from ferlctl.recordings.base import Recording
+    from ferlctl.recordings.base import Readout, Recording
     from ferlctl.recordings.joints import JointSamples
     from ferlctl.recordings.options import IngestOptions
 
@@ -38,6 +38,9 @@ class IngestResult:
 
 
 def _pick_topic(recording: Recording, options: IngestOptions) -> str:
+    if not any(info.count for info in recording.topics.values()):
+        msg = f"{recording.path}: holds no readable messages"
+        raise RecordingError(msg)
     if options.topic is not None:
         if options.topic not in recording.topics:
             listed = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(recording.topics.items()))
@@ -80,24 +83,41 @@ def check_times(times: np.ndarray, where: str, basis: str) -> None:
 
 
 def _segments(
-    recording: Recording,
-    times: np.ndarray,
-    options: IngestOptions,
-    annotation: str | None,
-    data: dict[str, Any],
-) -> list[seg.Segment]:
+    recording: Recording, times: np.ndarray, options: IngestOptions, annotation: str | None, readout: Readout
+) -> tuple[list[seg.Segment], list[int]]:
+    """The recording's traces, and the source traces dropped because the damage may have touched them."""
     where = str(recording.path)
     if options.segments is not None:
-        return seg.from_csv(options.segments, times)
+        return seg.from_csv(options.segments, times, readout.losses)
     if annotation is not None:
-        topic = data[annotation]
+        topic = readout.data[annotation]
         decoded = (topic.decode_one(raw) for raw in topic.raws)
         texts = [str(m["data"] if isinstance(m, dict) else m.data) for m in decoded]
         events = [(int(t), text) for t, text in zip(topic.log_times, texts, strict=True)]
-        segments, cut_off = seg.from_annotations(events, times, where, truncated=bool(recording.notes))
-        recording.notes.extend(f"{recording.path.name}: trace {k} was cut off by the damage; dropped" for k in cut_off)
-        return segments
-    return seg.whole_recording(times)
+        return seg.from_annotations(events, times, where, readout.losses)
+    return seg.whole_recording(times, readout.losses), []
+
+
+def _salvage_entry(
+    recording: Recording, readout: Readout, dropped: list[int], kept: seg.Segment | None
+) -> dict[str, Any]:
+    """What the damage cost one recording, as notes and as an entry of the dataset's ``salvage`` list.
+
+    ``kept``: for a recording read whole, the stretch of samples kept.
+    """
+    name = recording.path.name
+    recording.notes.extend(loss.describe() for loss in readout.losses)
+    recording.notes.extend(f"{name}: trace {k} may have lost messages to the damage; dropped" for k in dropped)
+    entry: dict[str, Any] = {
+        "source": str(recording.path),
+        "damage": [{"file": loss.file, "offset": loss.offset, "problem": loss.problem} for loss in readout.losses],
+        "dropped_traces": dropped,
+        "notes": list(recording.notes),
+    }
+    if kept is not None:
+        recording.notes.append(f"{name}: kept samples {kept.start} to {kept.stop - 1}, the longest undamaged stretch")
+        entry["kept_samples"] = [kept.start, kept.stop]
+    return entry
 
 
 def ingest(
@@ -117,6 +137,7 @@ def ingest(
     names: list[str] | None = None
     topics_used: set[tuple[str, str]] = set()
     have_header = True
+    salvage: list[dict[str, Any]] = []
     for index, path in enumerate(recordings):
         recording = open_recording(path, options.fmt, salvage=options.salvage)
         topic = _pick_topic(recording, options)
@@ -124,7 +145,8 @@ def ingest(
         wanted = [topic] + ([annotation] if annotation else [])
         total = sum(recording.topics[t].count for t in wanted)
         progress.start(path.name, total)
-        data = recording.read(wanted, progress)
+        readout = recording.read(wanted, progress)
+        data = readout.data
         samples = extract_joints(data[topic], path, fields=options.fields, units=options.units)
         topics_used.add((topic, data[topic].info.msgtype))
         if options.time is TimeBasis.header:
@@ -142,7 +164,10 @@ def ingest(
         elif names != [samples.names[i] for i in selected]:
             msg = f"{path}: joints {[samples.names[i] for i in selected]} differ from the first recording's {names}"
             raise RecordingError(msg)
-        segments = _segments(recording, times, options, annotation, data)
+        segments, dropped = _segments(recording, times, options, annotation, readout)
+        if readout.losses or recording.notes:
+            whole = options.segments is None and annotation is None
+            salvage.append(_salvage_entry(recording, readout, dropped, segments[0] if whole else None))
         notes.extend(recording.notes)
         for segment in segments:
             q = samples.positions[segment.start : segment.stop][:, selected]
@@ -181,6 +206,9 @@ def ingest(
                 }
             )
     assert names is not None
+    if not traces:
+        msg = f"no trace of {', '.join(str(p) for p in recordings)} survived the damage intact"
+        raise RecordingError(msg)
     stated = {t.pop("_order") for t in traces} - {None}
     if len(stated) > 1:
         msg = "the annotations state both increasing and decreasing traces; ingest them separately"
@@ -207,6 +235,8 @@ def ingest(
         "trace_count": len(traces),
         "state_count": table.num_rows,
     }
+    if salvage:
+        dataset["salvage"] = salvage
     extra = [options.segments] if options.segments else []
     extra += [Path(options.scene.source)] if options.scene and options.scene.source else []
     return IngestResult(table, dataset, traces, recordings + extra, notes)

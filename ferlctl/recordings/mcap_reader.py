@@ -1,148 +1,250 @@
-"""The mcap back-end: plain MCAP files and rosbag2 mcap storage.
+"""The mcap back-end: plain MCAP files and rosbag2 mcap storage, read chunk by chunk.
 
-Intact CDR recordings are read through rosbags' AnyReader (fastest); JSON channels, files without
-a summary and damaged files are read record by record with the mcap library's StreamReader, which
-yields every complete chunk before a cut.
+The summary (checked against its CRC) lists the chunks, channels and message counts; each chunk is
+then read on its own with the mcap library and its CRC checked, so damage stays in one chunk. A
+file without a readable summary is walked record by record (salvage only), as far as its
+framing survives.
 """
 
 from __future__ import annotations
 
 import struct
-from collections import defaultdict
+import zlib
 from dataclasses import dataclass
+from io import BytesIO
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from ferlctl.errors import RecordingError
-from ferlctl.recordings.base import Recording, TopicData, TopicInfo, register_schema, standard_typestore
-from ferlctl.recordings.rosbags_reader import AnyReaderSource
+from ferlctl.progress import SILENT
+from ferlctl.recordings.base import (
+    BrokenRecordError,
+    Collector,
+    Readout,
+    Recording,
+    TopicInfo,
+    register_schema,
+    standard_typestore,
+)
+from ferlctl.recordings.containers import MCAP_MAGIC
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
 
-    from rosbags.typesys.store import Typestore
+    from mcap.records import Channel, Chunk, Schema
+    from mcap.summary import Summary
 
     from ferlctl.progress import Progress
 
-
-@dataclass
-class _McapScan:
-    """What one pass over MCAP files found: topics, per-topic messages, and salvage notes."""
-
-    topics: dict[str, TopicInfo]
-    typestore: Typestore
-    times: dict[str, list[int]]
-    raws: dict[str, list[bytes | memoryview]]
-    notes: list[str]
+_FOOTER_SIZE = 9 + 20
+_ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "json": "json"}
 
 
-def _scan_mcap(path: Path, files: list[Path], wanted: set[str] | None, *, salvage: bool) -> _McapScan:
-    """Read MCAP files record by record with the mcap library; keep messages of ``wanted`` topics."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
+def _problem(err: Exception) -> str:
+    """A decoding failure in a few words (the libraries' texts vary)."""
+    from mcap.stream_reader import CRCValidationError
 
-    typestore = standard_typestore()
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    counts: dict[int, int] = defaultdict(int)
-    times: dict[str, list[int]] = defaultdict(list)
-    raws: dict[str, list[bytes | memoryview]] = defaultdict(list)
-    notes: list[str] = []
-    for file in files:
-        with file.open("rb") as handle:
-            try:
-                for record in StreamReader(handle, skip_magic=False).records:
-                    if isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record
-                    elif isinstance(record, Message):
-                        counts[record.channel_id] += 1
-                        channel = channels[record.channel_id]
-                        if wanted is None or channel.topic in wanted:
-                            times[channel.topic].append(record.log_time)
-                            raws[channel.topic].append(record.data)
-            except (McapError, EOFError, struct.error, ValueError, KeyError, OSError) as err:
-                recovered = sum(counts.values())
-                if not salvage:
-                    problem = f"{type(err).__name__}: {err}"
-                    msg = f"{file}: corrupt or truncated MCAP ({problem}); set `salvage` to read its intact part"
-                    raise RecordingError(msg) from None
-                notes.append(f"{file.name}: truncated or corrupt; salvaged {recovered} messages before the damage")
-    topics: dict[str, TopicInfo] = {}
-    for cid, channel in channels.items():
-        schema = schemas.get(channel.schema_id)
-        msgtype = schema.name if schema is not None else channel.topic
-        if schema is not None:
-            register_schema(typestore, schema.name, schema.encoding, schema.data.decode())
-        encoding = {"cdr": "cdr", "ros1": "ros1", "json": "json"}.get(channel.message_encoding)
-        if encoding is None:
-            msg = f"{path}: topic {channel.topic} uses unsupported message encoding {channel.message_encoding!r}"
-            raise RecordingError(msg)
-        previous = topics.get(channel.topic)
-        count = counts[cid] + (previous.count if previous else 0)
-        topics[channel.topic] = TopicInfo(channel.topic, msgtype, encoding, count)
-    return _McapScan(topics, typestore, times, raws, notes)
+    return "checksum mismatch" if isinstance(err, CRCValidationError) else f"{type(err).__name__}: {err}"
 
 
-class McapSource:
-    """MCAP storage (plain files or rosbag2 mcap storage): AnyReader when intact and CDR, else mcap."""
-
-    def __init__(self, path: Path, files: list[Path], scan: _McapScan, *, intact: bool) -> None:
-        self.path, self.files, self.scan, self.intact = path, files, scan, intact
-
-    def read(self, wanted: set[str], progress: Progress) -> dict[str, TopicData]:
-        topics = {t: self.scan.topics[t] for t in wanted}
-        if self.intact and all(info.encoding == "cdr" for info in topics.values()):
-            from rosbags.highlevel import AnyReaderError
-
-            try:
-                data = AnyReaderSource(self.path, Format.ros2).read(wanted, progress)
-            except (AnyReaderError, ValueError, KeyError, struct.error, OSError):
-                data = {}  # damaged chunk: the record scan below names the problem
-            if data and all(len(data[t].raws) == topics[t].count for t in wanted):
-                return data
-        scan = _scan_mcap(self.path, self.files, wanted, salvage=not self.intact)
-        return {
-            t: TopicData(info, scan.typestore, np.asarray(scan.times[t], dtype=np.int64), scan.raws[t])
-            for t, info in topics.items()
-        }
-
-
-def _mcap_summary_topics(files: list[Path]) -> dict[str, TopicInfo] | None:
-    """Topics from the MCAP summary sections, or None when a file has no usable summary."""
+def _summary(buf: memoryview) -> Summary | None:
+    """The file's summary, checked against the footer's CRC; raises BrokenRecordError when it is unreadable."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    topics: dict[str, TopicInfo] = {}
-    for file in files:
+    end = len(buf) - len(MCAP_MAGIC)
+    if len(buf) < len(MCAP_MAGIC) + _FOOTER_SIZE or bytes(buf[end:]) != MCAP_MAGIC:
+        raise BrokenRecordError(len(buf), "the file ends without its footer (truncated)")
+    summary_start, _offsets, crc = struct.unpack_from("<QQI", buf, end - 20)
+    if summary_start > end - _FOOTER_SIZE:
+        raise BrokenRecordError(end - _FOOTER_SIZE, "corrupt footer")
+    if crc and summary_start and zlib.crc32(buf[summary_start : end - 4]) != crc:
+        raise BrokenRecordError(summary_start, "summary checksum mismatch")
+    try:
+        return make_reader(BytesIO(buf)).get_summary()
+    except (McapError, EOFError, struct.error, ValueError, UnicodeDecodeError) as err:
+        raise BrokenRecordError(summary_start, _problem(err)) from None
+
+
+@dataclass
+class McapFile:
+    """One MCAP file's bytes, its summary (None: unreadable or absent), and what it defines."""
+
+    path: Path
+    buf: memoryview
+    summary: Summary | None
+    schemas: dict[int, Schema]
+    channels: dict[int, Channel]
+
+
+class McapSource:
+    """MCAP storage files: chunk-wise reads, damage handled by a Collector."""
+
+    def __init__(self, path: Path, files: list[Path], *, salvage: bool) -> None:
+        self.path, self.salvage = path, salvage
+        self.files: list[McapFile] = []
+        for file in files:
+            try:
+                buf = memoryview(file.read_bytes())
+            except OSError as err:
+                msg = f"{file}: cannot read ({err.strerror})"
+                raise RecordingError(msg) from None
+            if bytes(buf[: len(MCAP_MAGIC)]) != MCAP_MAGIC:
+                msg = f"{file}: not an MCAP file (its magic bytes are damaged)"
+                raise RecordingError(msg)
+            try:
+                summary = _summary(buf)
+            except BrokenRecordError as err:
+                if not salvage:
+                    problem = f"at byte {err.offset} ({err.problem})"
+                    msg = f"{file}: truncated or corrupt {problem}; set `salvage` to read its intact part"
+                    raise RecordingError(msg) from None
+                summary = None
+            schemas = dict(summary.schemas) if summary else {}
+            channels = dict(summary.channels) if summary else {}
+            self.files.append(McapFile(file, buf, summary, schemas, channels))
+
+    def stated(self) -> dict[str, int]:
+        """Messages per topic as the summaries' statistics state them (empty unless every file has them)."""
+        counts: dict[str, int] = {}
+        for file in self.files:
+            if file.summary is None or file.summary.statistics is None:
+                return {}
+            for cid, count in file.summary.statistics.channel_message_counts.items():
+                topic = file.channels[cid].topic if cid in file.channels else f"channel {cid}"
+                counts[topic] = counts.get(topic, 0) + count
+        return counts
+
+    def collect(self, wanted: set[str] | None, progress: Progress) -> Collector:
+        """Messages of the ``wanted`` topics (all with None) from every file."""
+        out = Collector(wanted, salvage=self.salvage)
+        for file in self.files:
+            if file.summary is not None and file.summary.chunk_indexes:
+                for index in sorted(file.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                    at = index.chunk_start_offset
+                    try:
+                        opcode, length = struct.unpack_from("<BQ", file.buf, at)
+                        if opcode != 0x06 or 9 + length != index.chunk_length:
+                            raise BrokenRecordError(at, "the summary points at no chunk")
+                        self._chunk(file, out, at, length, progress)
+                    except (BrokenRecordError, struct.error) as err:
+                        problem = err.problem if isinstance(err, BrokenRecordError) else "beyond the end of the file"
+                        out.damaged(file.path, "corrupt chunk", at, problem)
+            else:
+                self._walk(file, out, progress)
+        return out
+
+    def _chunk(self, file: McapFile, out: Collector, at: int, length: int, progress: Progress) -> None:
+        """The records of the chunk record at byte ``at``; raises BrokenRecordError when it does not decode or check."""
+        from mcap.data_stream import ReadDataStream
+        from mcap.exceptions import McapError
+        from mcap.records import Chunk
+        from mcap.stream_reader import breakup_chunk
+
+        from zstandard import ZstdError
+
         try:
-            with file.open("rb") as handle:
-                summary = make_reader(handle).get_summary()
-        except (McapError, EOFError, struct.error, ValueError, OSError):
-            return None
-        if summary is None or summary.statistics is None:
-            return None
-        counts = summary.statistics.channel_message_counts
-        for cid, channel in summary.channels.items():
-            schema = summary.schemas.get(channel.schema_id)
-            encoding = {"cdr": "cdr", "ros1": "ros1", "json": "json"}.get(channel.message_encoding)
-            if schema is None or encoding is None:
-                return None
-            previous = topics.get(channel.topic)
-            count = counts.get(cid, 0) + (previous.count if previous else 0)
-            topics[channel.topic] = TopicInfo(channel.topic, schema.name, encoding, count)
-    return topics
+            chunk: Chunk = Chunk.read(ReadDataStream(BytesIO(file.buf[at + 9 : at + 9 + length])))
+            records = breakup_chunk(chunk, validate_crc=True)
+        except (McapError, ZstdError, EOFError, struct.error, ValueError, RuntimeError, OverflowError, MemoryError) as err:
+            raise BrokenRecordError(at, _problem(err)) from None
+        self._records(file, out, records, at)
+        progress.advance(len(records))
+
+    def _records(self, file: McapFile, out: Collector, records: Sequence[object], at: int) -> None:
+        """Schemas, channels and messages of a chunk (or top-level), added to ``out``."""
+        from mcap.records import Channel, Message, Schema
+
+        messages: list[Message] = []
+        for record in records:
+            if isinstance(record, Schema):
+                file.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                file.channels.setdefault(record.id, record)
+            elif isinstance(record, Message):
+                if record.channel_id not in file.channels:
+                    raise BrokenRecordError(at, f"message on unknown channel {record.channel_id}")
+                messages.append(record)
+        for message in messages:
+            out.add(file.channels[message.channel_id].topic, message.log_time, message.data)
+
+    def _walk(self, file: McapFile, out: Collector, progress: Progress) -> None:
+        """Every record from the start, as far as the framing holds (files without a summary)."""
+        from mcap.data_stream import ReadDataStream
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, Message, Schema
+
+        readers = {0x03: Schema.read, 0x04: Channel.read}
+        pos, buf = len(MCAP_MAGIC), file.buf
+        while True:
+            if pos + 9 > len(buf):
+                out.damaged(file.path, "truncated record", pos, "the file ends without its footer")
+                return
+            opcode, length = struct.unpack_from("<BQ", buf, pos)
+            if pos + 9 + length > len(buf):
+                out.damaged(file.path, "truncated record", pos, "the file ends inside it")
+                return
+            if opcode == 0x02:  # footer: the end
+                return
+            if opcode == 0 or 0x11 < opcode < 0x80:
+                out.damaged(
+                    file.path, "corrupt record", pos, f"unknown opcode {opcode:#04x}; nothing after it is readable"
+                )
+                return
+            body = buf[pos + 9 : pos + 9 + length]
+            try:
+                if opcode == 0x06:
+                    self._chunk(file, out, pos, length, progress)
+                elif opcode == 0x05:
+                    self._records(file, out, [Message.read(ReadDataStream(BytesIO(body)), length)], pos)
+                elif opcode in readers:
+                    self._records(file, out, [readers[opcode](ReadDataStream(BytesIO(body)))], pos)
+            except BrokenRecordError as err:
+                out.damaged(file.path, "corrupt chunk", err.offset, err.problem)
+            except (McapError, EOFError, struct.error, ValueError, OverflowError) as err:
+                out.damaged(file.path, "corrupt record", pos, _problem(err))
+            pos += 9 + length
+
+    def topics(self, counts: dict[str, int]) -> dict[str, TopicInfo]:
+        """Every channel's topic, message type and encoding, with the given counts."""
+        topics: dict[str, TopicInfo] = {}
+        for file in self.files:
+            for channel in file.channels.values():
+                schema = file.schemas.get(channel.schema_id)
+                encoding = _ENCODINGS.get(channel.message_encoding)
+                if encoding is None:
+                    unknown = channel.message_encoding
+                    msg = f"{file.path}: topic {channel.topic} uses unsupported message encoding {unknown!r}"
+                    raise RecordingError(msg)
+                msgtype = schema.name if schema is not None else channel.topic
+                topics[channel.topic] = TopicInfo(channel.topic, msgtype, encoding, counts.get(channel.topic, 0))
+        return topics
+
+    def read(self, wanted: set[str], progress: Progress) -> Readout:
+        """The wanted topics' messages, with their schemas registered for decoding."""
+        out = self.collect(wanted, progress)
+        typestore = standard_typestore()
+        for file in self.files:
+            for channel in file.channels.values():
+                schema = file.schemas.get(channel.schema_id)
+                if channel.topic in wanted and schema is not None and channel.message_encoding != "json":
+                    register_schema(
+                        typestore, schema.name, schema.encoding, schema.data.decode(errors="replace"), file.path
+                    )
+        topics = self.topics(dict(out.counts))
+        return Readout(out.topic_data({t: topics[t] for t in wanted}, typestore), out.losses())
 
 
-def open_mcap_files(path: Path, files: list[Path], *, salvage: bool, fmt: Format = Format.mcap) -> Recording:
-    """Open plain MCAP or rosbag2 mcap storage: topics from the summary, else from a record scan."""
-    topics = _mcap_summary_topics(files)
-    if topics is not None:
-        scan = _McapScan(topics, standard_typestore(), {}, {}, [])
-    else:  # no summary: streamed or truncated file, list topics by reading it through
-        scan = _scan_mcap(path, files, set(), salvage=salvage)
-    return Recording(path, fmt, scan.topics, McapSource(path, files, scan, intact=not scan.notes), scan.notes)
+def open_mcap_files(
+    path: Path, files: list[Path], *, salvage: bool, fmt: Format = Format.mcap, stated: dict[str, int] | None = None
+) -> Recording:
+    """Open plain MCAP or rosbag2 mcap storage: topics from the summaries, else from a record scan.
+
+    ``stated``: the per-topic counts a rosbag2 ``metadata.yaml`` gives (else the summaries' statistics).
+    """
+    source = McapSource(path, files, salvage=salvage)
+    counts = source.stated()
+    if any(file.summary is None for file in source.files):
+        counts = dict(source.collect(set(), SILENT).counts)  # no summary: list topics by reading it through
+    return Recording(path, fmt, source.topics(counts), source, stated=stated if stated is not None else source.stated())

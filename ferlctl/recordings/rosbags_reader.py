@@ -1,103 +1,86 @@
-"""rosbags' AnyReader back-end: ROS1 bags and rosbag2 directories, read through their indexes.
+"""The rosbag2 sqlite3 back-end: rosbags' AnyReader for the types, SQL for the messages.
 
-For sqlite3 rosbag2 storage, a direct SQL read is the fallback when AnyReader yields nothing
-although the storage holds messages (QoS metadata and storage disagreeing).
+SQL reads the storage even when QoS metadata and storage disagree (AnyReader then yields nothing),
+and lets a damaged database be read row block by row block, skipping what SQLite cannot read.
 """
 
 from __future__ import annotations
 
 import sqlite3
-import struct
-from collections import defaultdict
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ferlctl.errors import RecordingError
-from ferlctl.recordings.base import Recording, TopicData, TopicInfo, standard_typestore
+from ferlctl.recordings.base import Collector, Readout, Recording, TopicInfo, standard_typestore
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
     from pathlib import Path
 
     from rosbags.typesys.store import Typestore
 
     from ferlctl.progress import Progress
 
-
-class AnyReaderSource:
-    """rosbags' AnyReader: ROS1 bags and sqlite3/mcap rosbag2 directories, fully indexed."""
-
-    def __init__(self, path: Path, fmt: Format, *, sqlite_files: list[Path] | None = None) -> None:
-        from rosbags.highlevel import AnyReader
-
-        self.path, self.fmt, self.sqlite_files = path, fmt, sqlite_files
-        self.reader = AnyReader([path], default_typestore=standard_typestore())
-        self.reader.open()  # kept open until read(): parsing a bag's index twice costs as much as reading it
-
-    def read(self, wanted: set[str], progress: Progress) -> dict[str, TopicData]:
-        encoding = "ros1" if self.fmt is Format.ros1 else "cdr"
-        times: dict[str, list[int]] = defaultdict(list)
-        raws: dict[str, list[bytes | memoryview]] = defaultdict(list)
-        if self.reader.stack is None:
-            self.reader.open()
-        try:
-            connections = [c for c in self.reader.connections if c.topic in wanted]
-            topics = _anyreader_topics(self.reader.connections, encoding)
-            typestore = self.reader.typestore
-            for n, (conn, timestamp, raw) in enumerate(self.reader.messages(connections=connections)):
-                times[conn.topic].append(timestamp)
-                raws[conn.topic].append(raw)
-                if n % 8192 == 8191:
-                    progress.advance(8192)
-        finally:
-            self.reader.close()
-        result = {
-            name: TopicData(topics[name], typestore, np.asarray(times[name], dtype=np.int64), raws[name])
-            for name in wanted
-        }
-        if self.sqlite_files and any(topics[t].count and not result[t].raws for t in wanted):
-            # rosbags yields nothing when QoS metadata and storage disagree: read the storage itself.
-            result = read_sqlite_storage(self.sqlite_files, {t: topics[t] for t in wanted}, typestore)
-        return result
+_BLOCK = 256  # rows read per query when salvaging
 
 
-def _anyreader_topics(connections: Iterable[Any], encoding: str) -> dict[str, TopicInfo]:
-    counts: dict[str, int] = defaultdict(int)
-    types: dict[str, str] = {}
-    for conn in connections:
-        counts[conn.topic] += conn.msgcount
-        types[conn.topic] = conn.msgtype
-    return {t: TopicInfo(t, types[t], encoding, counts[t]) for t in types}
-
-
-def open_anyreader(path: Path, fmt: Format, *, sqlite_files: list[Path] | None = None) -> Recording:
-    """Open a ROS1 bag or sqlite3 rosbag2 directory with AnyReader (its index lists the topics)."""
-    from rosbags.highlevel import AnyReaderError
+def _typestore(path: Path) -> Typestore:
+    """The recording's own definitions when rosbags can open it, else the standard ROS 2 ones."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
     try:
-        source = AnyReaderSource(path, fmt, sqlite_files=sqlite_files)
-        topics = _anyreader_topics(source.reader.connections, "ros1" if fmt is Format.ros1 else "cdr")
-    except (AnyReaderError, OSError, ValueError, struct.error) as err:
-        hint = " (set `salvage` to read its intact part)" if fmt is Format.ros1 else ""
-        msg = f"{path}: corrupt or truncated {fmt} recording: {err}{hint}"
-        raise RecordingError(msg) from None
-    return Recording(path, fmt, topics, source)
+        with AnyReader([path], default_typestore=standard_typestore()) as reader:
+            return reader.typestore
+    except (AnyReaderError, sqlite3.Error, OSError, KeyError, ValueError):
+        return standard_typestore()  # damage shows when the messages are read
 
 
-def read_sqlite_storage(files: list[Path], topics: dict[str, TopicInfo], typestore: Typestore) -> dict[str, TopicData]:
-    """Messages of rosbag2 sqlite3 storage files read with SQL directly (the AnyReader fallback)."""
-    times: dict[str, list[int]] = defaultdict(list)
-    raws: dict[str, list[bytes | memoryview]] = defaultdict(list)
-    for file in files:
+class SqliteSource:
+    """rosbag2 sqlite3 storage files, read with SQL."""
+
+    def __init__(self, path: Path, files: list[Path], topics: dict[str, TopicInfo], *, salvage: bool) -> None:
+        self.path, self.files, self.topics, self.salvage = path, files, topics, salvage
+
+    def _file(self, file: Path, out: Collector, progress: Progress) -> None:
         with sqlite3.connect(f"file:{file}?mode=ro", uri=True) as db:
-            rows = db.execute(
-                "SELECT topics.name, messages.timestamp, messages.data FROM messages "
-                "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.timestamp"
-            )
-            for name, timestamp, data in rows:
-                if name in topics:
-                    times[name].append(timestamp)
-                    raws[name].append(data)
-    return {t: TopicData(info, typestore, np.asarray(times[t], dtype=np.int64), raws[t]) for t, info in topics.items()}
+            names = dict(db.execute("SELECT id, name FROM topics"))
+            if not self.salvage:
+                problems = [row[0] for row in db.execute("PRAGMA quick_check")]
+                if problems != ["ok"]:
+                    first = problems[0].splitlines()[-1]
+                    out.damaged(file, "corrupt database", None, f"{first}; {len(problems)} problem(s) in all")
+                for topic_id, stamp, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
+                    out.add(names.get(topic_id, f"topic id {topic_id}"), stamp, data)
+                return
+            last = db.execute("SELECT max(id) FROM messages").fetchone()[0] or 0
+            for lo in range(0, last + 1, _BLOCK):
+                try:
+                    rows = db.execute(
+                        "SELECT topic_id, timestamp, data FROM messages WHERE id >= ? AND id < ? ORDER BY id",
+                        (lo, lo + _BLOCK),
+                    ).fetchall()
+                except sqlite3.DatabaseError as err:
+                    out.damaged(file, "corrupt database rows", None, f"ids {lo} to {lo + _BLOCK - 1}: {err}")
+                    continue
+                for topic_id, stamp, data in rows:
+                    out.add(names.get(topic_id, f"topic id {topic_id}"), stamp, data)
+                progress.advance(len(rows))
+
+    def read(self, wanted: set[str], progress: Progress) -> Readout:
+        """The wanted topics' messages, decoded later with the recording's definitions."""
+        out = Collector(wanted, salvage=self.salvage)
+        for file in self.files:
+            try:
+                self._file(file, out, progress)
+            except sqlite3.Error as err:
+                out.damaged(file, "unreadable database", None, str(err))
+        typestore = _typestore(self.path)
+        return Readout(out.topic_data({t: self.topics[t] for t in wanted}, typestore), out.losses())
+
+
+def open_sqlite3(path: Path, files: list[Path], topics: dict[str, TopicInfo], *, salvage: bool) -> Recording:
+    """Open rosbag2 sqlite3 storage; ``topics`` (with their stated counts) come from its metadata."""
+    if not files:
+        msg = f"{path}: the metadata lists no storage files"
+        raise RecordingError(msg)
+    source = SqliteSource(path, files, topics, salvage=salvage)
+    return Recording(path, Format.ros2, topics, source, stated={t: i.count for t, i in topics.items()})

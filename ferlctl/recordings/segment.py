@@ -10,11 +10,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ferlctl.errors import RecordingError, UsageError
+from ferlctl.recordings.base import EARLIEST, LATEST
 from ferlctl.scene import Objects, parse_objects
 from ferlctl.vocabulary import Order
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
+
+    from ferlctl.recordings.base import Loss
 
 
 @dataclass
@@ -66,17 +70,31 @@ def _select(times: np.ndarray, start_ns: int, end_ns: int, trace: int, where: st
     return lo, hi
 
 
-def whole_recording(times: np.ndarray) -> list[Segment]:
-    """The whole recording as one trace."""
-    return [Segment(0, 0, len(times))]
+def _damaged(losses: Sequence[Loss], start_ns: int, end_ns: int) -> bool:
+    return any(loss.overlaps(start_ns, end_ns) for loss in losses)
+
+
+def whole_recording(times: np.ndarray, losses: Sequence[Loss] = ()) -> list[Segment]:
+    """The whole recording as one trace; after damage, its longest stretch that no loss interrupts."""
+    if not losses or not len(times):
+        return [Segment(0, 0, len(times))]
+    gap = np.zeros(len(times) + 1, dtype=bool)  # gap[i]: a loss may lie between samples i - 1 and i
+    for loss in losses:
+        lo = int(np.searchsorted(times, loss.after_ns, side="left"))
+        hi = int(np.searchsorted(times, loss.before_ns, side="right"))
+        gap[max(lo, 1) : min(hi, len(times) - 1) + 1] = True
+    cuts = np.concatenate([[0], np.flatnonzero(gap[1:-1]) + 1, [len(times)]])
+    longest = int(np.argmax(np.diff(cuts)))
+    return [Segment(0, int(cuts[longest]), int(cuts[longest + 1]))]
 
 
 def from_annotations(
-    events: list[tuple[int, str]], times: np.ndarray, where: str, *, truncated: bool = False
+    events: list[tuple[int, str]], times: np.ndarray, where: str, losses: Sequence[Loss] = ()
 ) -> tuple[list[Segment], list[int]]:
     """Traces from ``{"event": "trace_start"|"trace_end", "trace": k}`` JSON events (log time, text).
 
-    In a salvaged (``truncated``) recording, traces whose end was cut off are dropped and listed.
+    After damage (``losses``), traces that a loss may have touched (an event lost, samples lost)
+    are dropped and listed.
     """
     starts: dict[int, tuple[int, dict[str, object]]] = {}
     ends: dict[int, tuple[int, dict[str, object]]] = {}
@@ -96,9 +114,11 @@ def from_annotations(
             msg = f"{where}: trace {event['trace']} has two {event['event']} events"
             raise RecordingError(msg)
         book[event["trace"]] = (stamp, event)
-    cut_off = sorted(k for k in set(starts) - set(ends) if truncated)
-    for k in cut_off:
-        del starts[k]
+    spans = {k: (starts[k][0] if k in starts else EARLIEST, ends[k][0] if k in ends else LATEST) for k in starts | ends}
+    dropped = sorted(k for k, (t0, t1) in spans.items() if _damaged(losses, t0, t1))
+    for k in dropped:
+        starts.pop(k, None)
+        ends.pop(k, None)
     for trace in sorted(set(starts) ^ set(ends)):
         have, lack = ("start", "end") if trace in starts else ("end", "start")
         msg = (
@@ -107,7 +127,7 @@ def from_annotations(
             else (f"{where}: trace {trace} has an {have} without a {lack}")
         )
         raise RecordingError(msg)
-    if not starts:
+    if not starts and not dropped:
         msg = f"{where}: the annotations hold no complete trace_start/trace_end pair"
         raise RecordingError(msg)
     segments = []
@@ -127,11 +147,14 @@ def from_annotations(
                 order=_order(start.get("order"), where),
             )
         )
-    return segments, cut_off
+    return segments, dropped
 
 
-def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
-    """Traces from ``trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,<obj>_y,<obj>_z...]``."""
+def from_csv(path: Path, times: np.ndarray, losses: Sequence[Loss] = ()) -> tuple[list[Segment], list[int]]:
+    """Traces from ``trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,<obj>_y,<obj>_z...]``.
+
+    After damage (``losses``), rows whose span a loss may have touched are dropped and listed.
+    """
     try:
         with path.open(newline="") as handle:
             rows = list(csv.DictReader(handle))
@@ -143,6 +166,7 @@ def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
         raise RecordingError(msg)
     object_names = sorted({c[:-2] for c in rows[0] if c.endswith(("_x", "_y", "_z"))})
     segments = []
+    dropped = []
     seen: set[int] = set()
     for line, row in enumerate(rows, start=2):
         where = f"{path}:{line}"
@@ -155,6 +179,9 @@ def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
             msg = f"{where}: trace {trace} is listed twice"
             raise RecordingError(msg)
         seen.add(trace)
+        if _damaged(losses, start_ns, end_ns):
+            dropped.append(trace)
+            continue
         lo, hi = _select(times, start_ns, end_ns, trace, where)
         objects = parse_objects(
             {n: [row[f"{n}_x"], row[f"{n}_y"], row[f"{n}_z"]] for n in object_names if row.get(f"{n}_x")},
@@ -170,7 +197,7 @@ def from_csv(path: Path, times: np.ndarray) -> list[Segment]:
                 objects,
             )
         )
-    return segments
+    return segments, dropped
 
 
 def trim_stationary(positions: np.ndarray, threshold: float) -> tuple[int, int]:

@@ -41,8 +41,8 @@ def test_truncated_mcap_refused_then_salvaged(tmp_path: Path) -> None:
     assert not out.exists()
     salvaged = run_cli("ingest", cut, "--salvage", "-o", out)
     assert salvaged.code == 0, salvaged.stderr
-    assert "salvaged" in salvaged.stderr
-    assert "cut off" in salvaged.stderr
+    assert "skipped damage at byte" in salvaged.stderr
+    assert "dropped" in salvaged.stderr
     got = joints_by_trace(out)
     assert 1 <= len(got) < 3
     assert all(np.array_equal(g, e) for g, e in zip(got, session.traces, strict=False))
@@ -62,7 +62,7 @@ def test_truncated_ros1_bag_salvaged_up_to_the_cut(tmp_path: Path) -> None:
     got = pq.read_table(out).to_pandas()[NAMES].to_numpy()
     assert 0 < len(got) < 400
     assert np.array_equal(got, trace[: len(got)])
-    assert "salvaged" in salvaged.stderr
+    assert "skipped damage" in salvaged.stderr
 
 
 @pytest.mark.parametrize(

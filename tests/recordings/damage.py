@@ -15,6 +15,7 @@ import traceback
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -141,7 +142,7 @@ def judge(baseline: dict[int, np.ndarray], run: Callable[[], IngestResult], *, c
         if "\n" in err.message:
             return Verdict("BUG", f"multi-line error: {err.message!r}")
         return Verdict("refused", err.message)
-    except Exception:  # noqa: BLE001 - the very thing this harness looks for
+    except Exception:
         return Verdict("BUG", traceback.format_exc(limit=-3))
     got = traces_of(result)
     if got.keys() == baseline.keys() and all(np.array_equal(got[k], baseline[k]) for k in got):
@@ -182,7 +183,7 @@ def sweep(
             (shutil.copytree if clean.is_dir() else shutil.copyfile)(clean, victim)
             what = damage(victim, kind, rng)
             options = options_for(mode, work, sess, salvage=salvage)
-            verdict = judge(baselines[mode], lambda: ingest([victim], options), checked=checked, mode=mode)
+            verdict = judge(baselines[mode], partial(ingest, [victim], options), checked=checked, mode=mode)
             tally[f"{name} {verdict.outcome}"] += 1
             tally[verdict.outcome] += 1
             if verdict.outcome == "BUG":

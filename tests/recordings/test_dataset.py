@@ -102,25 +102,10 @@ def test_joints_matched_by_name_not_position(tmp_path: Path) -> None:
     assert header.traces[0]["start_ns"] == 0
 
 
-@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_rosbag2_falls_back_to_the_storage_when_anyreader_yields_nothing(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, storage: str
-) -> None:
-    """rosbags yields no messages for some recordings whose QoS metadata disagrees with the storage."""
-    from rosbags.highlevel import AnyReader
-
-    session = make_session(seed=8)
-    write_rosbag2(tmp_path / "r2", session, storage=storage)
-    expected = ingest([tmp_path / "r2"], IngestOptions())
-    monkeypatch.setattr(AnyReader, "messages", lambda *_args, **_kwargs: iter(()))
-    recovered = ingest([tmp_path / "r2"], IngestOptions())
-    assert recovered.table.equals(expected.table)
-    assert [t["states"] for t in recovered.traces] == [len(t) for t in session.traces]
-
-
 def test_annotation_start_without_end_and_duplicate_stamps(tmp_path: Path) -> None:
     session = make_session(seed=4, labels=False)
     from ferlctl.recordings import segment
+    from ferlctl.recordings.base import Loss
 
     times = session.timeline()[0]
     with pytest.raises(Exception, match="start without an end"):
@@ -133,7 +118,7 @@ def test_annotation_start_without_end_and_duplicate_stamps(tmp_path: Path) -> No
         ],
         times,
         "x",
-        truncated=True,
+        [Loss("r", 100, "cut", int(times[9]))],
     )
     assert [(s.start, s.stop) for s in kept] == [(3, 7)]
     assert dropped == [1]
