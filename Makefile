@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= build/demo
 
-.PHONY: setup demo test lint bench experiments clean
+.PHONY: setup demo test lint bench experiments clean fuzz
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
@@ -21,6 +21,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest
+
+fuzz: $(STAMP)
+	$(BIN)/python -m tests.recordings.damage --runs 360 --workdir build/fuzz
 
 lint: $(STAMP)
 	$(BIN)/ruff check ferlctl tests benchmarks

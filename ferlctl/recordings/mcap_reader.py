@@ -141,13 +141,21 @@ class McapSource:
         from mcap.exceptions import McapError
         from mcap.records import Chunk
         from mcap.stream_reader import breakup_chunk
-
         from zstandard import ZstdError
 
         try:
             chunk: Chunk = Chunk.read(ReadDataStream(BytesIO(file.buf[at + 9 : at + 9 + length])))
             records = breakup_chunk(chunk, validate_crc=True)
-        except (McapError, ZstdError, EOFError, struct.error, ValueError, RuntimeError, OverflowError, MemoryError) as err:
+        except (
+            McapError,
+            ZstdError,
+            EOFError,
+            struct.error,
+            ValueError,
+            RuntimeError,
+            OverflowError,
+            MemoryError,
+        ) as err:
             raise BrokenRecordError(at, _problem(err)) from None
         self._records(file, out, records, at)
         progress.advance(len(records))

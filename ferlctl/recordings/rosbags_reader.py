@@ -14,6 +14,7 @@ from ferlctl.recordings.base import Collector, Readout, Recording, TopicInfo, st
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
     from pathlib import Path
 
     from rosbags.typesys.store import Typestore
@@ -21,6 +22,16 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 _BLOCK = 256  # rows read per query when salvaging
+_SELECT = "SELECT id, topic_id, timestamp, data FROM messages"
+
+
+def _add_rows(file: Path, out: Collector, names: dict[int, str], rows: Iterable[tuple[object, ...]]) -> None:
+    """Message rows into ``out``; a row whose columns have the wrong types is damage."""
+    for row_id, topic_id, stamp, data in rows:
+        if not (isinstance(stamp, int) and isinstance(data, bytes) and topic_id in names):
+            out.damaged(file, "corrupt database row", None, f"message id {row_id} has a bad topic, stamp or payload")
+            continue
+        out.add(names[topic_id], stamp, data)
 
 
 def _typestore(path: Path) -> Typestore:
@@ -48,21 +59,16 @@ class SqliteSource:
                 if problems != ["ok"]:
                     first = problems[0].splitlines()[-1]
                     out.damaged(file, "corrupt database", None, f"{first}; {len(problems)} problem(s) in all")
-                for topic_id, stamp, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id"):
-                    out.add(names.get(topic_id, f"topic id {topic_id}"), stamp, data)
+                _add_rows(file, out, names, db.execute(f"{_SELECT} ORDER BY id"))
                 return
             last = db.execute("SELECT max(id) FROM messages").fetchone()[0] or 0
             for lo in range(0, last + 1, _BLOCK):
                 try:
-                    rows = db.execute(
-                        "SELECT topic_id, timestamp, data FROM messages WHERE id >= ? AND id < ? ORDER BY id",
-                        (lo, lo + _BLOCK),
-                    ).fetchall()
+                    rows = db.execute(f"{_SELECT} WHERE id >= ? AND id < ? ORDER BY id", (lo, lo + _BLOCK)).fetchall()
                 except sqlite3.DatabaseError as err:
                     out.damaged(file, "corrupt database rows", None, f"ids {lo} to {lo + _BLOCK - 1}: {err}")
                     continue
-                for topic_id, stamp, data in rows:
-                    out.add(names.get(topic_id, f"topic id {topic_id}"), stamp, data)
+                _add_rows(file, out, names, rows)
                 progress.advance(len(rows))
 
     def read(self, wanted: set[str], progress: Progress) -> Readout:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ferlctl.recordings import IngestOptions, ingest
-from ferlctl.recordings.writers import Session, write_mcap, write_rosbag2
+from ferlctl.recordings.writers import Session, write_mcap
 from tests.conftest import run_cli, validate_artefact
 from tests.recordings.helpers import NAMES, WRITERS, make_session, written
 
