@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= build/demo
 
-.PHONY: setup demo test lint bench experiments clean fuzz
+.PHONY: setup demo test lint bench experiments clean
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml

@@ -217,6 +217,27 @@ def register_schema(typestore: Typestore, name: str, encoding: str, text: str, p
     except TypesysError as err:
         msg = f"{path}: the recording's definition of {name} does not parse ({err})"
         raise RecordingError(msg) from None
-    if name not in typestore.fielddefs:
-        msg = f"{path}: the recording's {encoding} schema does not define {name}"
+    missing = _undefined(typestore, name)
+    if missing:
+        msg = f"{path}: the recording's {encoding} schema of {name} leaves {missing} undefined"
         raise RecordingError(msg)
+
+
+def _undefined(typestore: Typestore, name: str) -> str | None:
+    """The first type that ``name`` needs (itself or a nested field's type) that the store lacks."""
+    from rosbags.interfaces import Nodetype
+
+    pending, seen = [name], set()
+    while pending:
+        current = pending.pop()
+        if current in seen:
+            continue
+        seen.add(current)
+        if current not in typestore.fielddefs:
+            return current
+        for _field, (nodetype, args) in typestore.fielddefs[current][1]:
+            if nodetype == Nodetype.NAME:
+                pending.append(str(args))
+            elif nodetype in {Nodetype.ARRAY, Nodetype.SEQUENCE} and args[0][0] == Nodetype.NAME:
+                pending.append(str(args[0][1]))
+    return None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import struct
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -73,7 +74,7 @@ def extract_joints(data: TopicData, path: Path, *, fields: list[FieldSpec] | Non
             raise UsageError(msg)
         fields = default_fields(info)
     if info.encoding == "json":
-        names, positions, header = _extract_json(data, path, fields)
+        names, positions, header = _extract_decoded(data, path, fields)
     else:
         names, positions, header = _extract_binary(data, path, fields)
     if unit is Units.deg:
@@ -96,9 +97,8 @@ def _extract_binary(
     assert data.typestore is not None
     try:
         groups = decode_bulk(data.typestore, info.msgtype, data.raws, info.encoding)
-    except LayoutError as err:
-        msg = f"{path}: {info.topic}: {err} (corrupt message or wrong type {info.msgtype})"
-        raise RecordingError(msg) from None
+    except LayoutError:  # not one fixed layout (e.g. trailing bytes): the library's deserializer decides
+        return _extract_decoded(data, path, fields)
     count = len(data.raws)
     names: list[str] | None = None
     positions = np.empty((0, 0))
@@ -145,26 +145,34 @@ def _extract_binary(
     return names, positions, header
 
 
-def _json_path(message: dict[str, Any], dotted: str) -> Any:
+def _field(message: Any, dotted: str) -> Any:
+    """A dotted field of a decoded message: a JSON dict or a rosbags message object."""
     value: Any = message
     for part in dotted.split("."):
-        value = value[part]
+        value = value[part] if isinstance(value, dict) else getattr(value, part)
     return value
 
 
-def _extract_json(
+def _extract_decoded(
     data: TopicData, path: Path, fields: list[FieldSpec] | None
 ) -> tuple[list[str], np.ndarray, np.ndarray | None]:
-    messages = [data.decode_one(raw) for raw in data.raws]
+    """Joint columns from messages decoded one by one: JSON, or what the bulk decoder cannot take."""
+    from rosbags.serde import SerdeError
+
+    try:
+        messages = [data.decode_one(raw) for raw in data.raws]
+    except (SerdeError, ValueError, UnicodeDecodeError, struct.error, IndexError) as err:
+        msg = f"{path}: {data.info.topic}: a message does not decode as {data.info.msgtype} ({err})"
+        raise RecordingError(msg) from None
     if not messages:
         msg = f"{path}: {data.info.topic} holds no messages"
         raise RecordingError(msg)
     try:
         if fields is None:
-            names = list(messages[0]["name"])
+            names = [str(n) for n in _field(messages[0], "name")]
             rows = []
             for i, message in enumerate(messages):
-                lookup = dict(zip(message["name"], message["position"], strict=True))
+                lookup = dict(zip(_field(message, "name"), _field(message, "position"), strict=True))
                 if any(n not in lookup for n in names):
                     missing = ", ".join(n for n in names if n not in lookup)
                     msg = f"{path}: {data.info.topic} message {i} lacks joint(s) {missing}"
@@ -172,16 +180,26 @@ def _extract_json(
                 rows.append([lookup[n] for n in names])
         else:
             names = [f.name for f in fields]
-            rows = [[_json_path(m, f.source) for f in fields] for m in messages]
+            rows = [[_field(m, f.source) for f in fields] for m in messages]
         positions = np.asarray(rows, dtype=np.float64)
-    except (KeyError, TypeError, ValueError) as err:
-        msg = f"{path}: {data.info.topic}: JSON message lacks a needed field ({err})"
+    except (KeyError, AttributeError, TypeError, ValueError) as err:
+        msg = f"{path}: {data.info.topic}: message lacks a needed field ({err})"
         raise RecordingError(msg) from None
-    stamps = [m.get("header", {}).get("stamp") if isinstance(m.get("header"), dict) else None for m in messages]
-    header = None
-    if all(isinstance(s, dict) for s in stamps):
+    try:
+        stamps = [_field(m, "header.stamp") for m in messages]
         header = np.asarray(
-            [int(s["sec"]) * 1_000_000_000 + int(s.get("nanosec", s.get("nsec", 0))) for s in stamps],  # type: ignore[index,union-attr]
-            dtype=np.int64,
+            [int(_field(s, "sec")) * 1_000_000_000 + int(_nanoseconds(s)) for s in stamps], dtype=np.int64
         )
+    except (KeyError, AttributeError, TypeError, ValueError):
+        header = None
     return names, positions, header
+
+
+def _nanoseconds(stamp: Any) -> Any:
+    """The sub-second part of a stamp (``nanosec`` in ROS 2, ``nsec`` in some JSON)."""
+    for name in ("nanosec", "nsec"):
+        try:
+            return _field(stamp, name)
+        except (KeyError, AttributeError):
+            continue
+    return 0

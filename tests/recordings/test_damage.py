@@ -151,3 +151,43 @@ def test_cli_damage_subset_exits_cleanly_and_writes_only_on_success(tmp_path: Pa
             elif "note:" in result.stderr:
                 assert "skipped damage" in result.stderr or "lost" in result.stderr
     assert 1 in outcomes
+
+
+def test_topic_beside_service_events_and_a_type_defined_only_in_the_recording(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    from ferlctl.recordings.options import FieldSpec
+
+    path = tmp_path / "r.mcap"
+    with path.open("wb") as handle:
+        writer = Writer(handle)
+        writer.start(profile="ros2", library="test")
+        service = writer.register_schema("lab_srvs/srv/Reset_Event", "ros2msg", b"int64 a\n---\nint64 b\n")
+        arm = writer.register_schema("lab_msgs/msg/Arm", "ros2msg", b"float64 a\nfloat64 b\n")
+        events = writer.register_channel("/reset/_service_event", "cdr", service)
+        arms = writer.register_channel("/arm", "cdr", arm)
+        for i in range(4):
+            payload = b"\x00\x01\x00\x00" + np.array([i, 2.0 * i]).tobytes()
+            writer.add_message(arms, log_time=(i + 1) * 10**9, data=payload, publish_time=0)
+            writer.add_message(events, log_time=(i + 1) * 10**9 + 1, data=bytes(12), publish_time=0)
+        writer.finish()  # type: ignore[no-untyped-call]
+    fields = [FieldSpec("a", "a"), FieldSpec("b", "b")]
+    result = ingest([path], IngestOptions(topic="/arm", fields=fields, units="rad", trim=0))
+    assert result.table.to_pandas()[["a", "b"]].to_numpy().tolist() == [[i, 2.0 * i] for i in range(4)]
+    with pytest.raises(RecordingError, match="definition of lab_srvs/srv/Reset_Event does not parse"):
+        ingest([path], IngestOptions(topic="/reset/_service_event", fields=fields, units="rad"))
+
+
+def test_a_message_the_bulk_decoder_refuses_goes_to_the_deserializer(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from ferlctl.recordings.writers import _joint_state, _typestore
+
+    store = _typestore()
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conn = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        for i in range(3):
+            raw = store.serialize_cdr(_joint_state(store, NAMES, np.full(7, float(i)), i), "sensor_msgs/msg/JointState")
+            writer.write(conn, (i + 1) * 10**9, bytes(raw) + bytes(12))  # trailing bytes: neither decoder's layout
+    with pytest.raises(RecordingError, match="does not decode as sensor_msgs/msg/JointState"):
+        ingest([tmp_path / "bag"], IngestOptions())
