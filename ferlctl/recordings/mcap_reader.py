@@ -55,7 +55,7 @@ def _summary(buf: memoryview) -> Summary | None:
 
     end = len(buf) - len(MCAP_MAGIC)
     if len(buf) < len(MCAP_MAGIC) + _FOOTER_SIZE or bytes(buf[end:]) != MCAP_MAGIC:
-        raise BrokenRecordError(len(buf), "the file ends without its footer (truncated)")
+        raise BrokenRecordError(len(buf), "no footer: the file is truncated")
     summary_start, _offsets, crc = struct.unpack_from("<QQI", buf, end - 20)
     if summary_start > end - _FOOTER_SIZE:
         raise BrokenRecordError(end - _FOOTER_SIZE, "corrupt footer")
@@ -160,6 +160,25 @@ class McapSource:
         self._records(file, out, records, at)
         progress.advance(len(records))
 
+    def _cut_chunk(self, file: McapFile, out: Collector, at: int) -> None:
+        """The complete records of an uncompressed chunk that the end of the file cuts."""
+        from mcap.records import Chunk
+        from mcap.stream_reader import breakup_chunk
+
+        buf = file.buf
+        head = at + 9 + 28  # start and end times, uncompressed size and CRC, then the compression
+        if head + 4 > len(buf) or struct.unpack_from("<I", buf, head)[0] != 0:
+            return  # compressed (or too short to say): nothing before the cut is readable
+        start = end = head + 4 + 8
+        while end + 9 <= len(buf) and end + 9 + struct.unpack_from("<Q", buf, end + 1)[0] <= len(buf):
+            end += 9 + struct.unpack_from("<Q", buf, end + 1)[0]
+        start_ns, end_ns = struct.unpack_from("<QQ", buf, at + 9)
+        chunk = Chunk("", bytes(buf[start:end]), end_ns, start_ns, 0, end - start)
+        try:
+            self._records(file, out, breakup_chunk(chunk), at)
+        except (BrokenRecordError, EOFError, struct.error, ValueError, UnicodeDecodeError):
+            return  # the damage reaches into the complete records too: the cut is reported all the same
+
     def _records(self, file: McapFile, out: Collector, records: Sequence[object], at: int) -> None:
         """Schemas, channels and messages of a chunk (or top-level), added to ``out``."""
         from mcap.records import Channel, Message, Schema
@@ -191,6 +210,8 @@ class McapSource:
                 return
             opcode, length = struct.unpack_from("<BQ", buf, pos)
             if pos + 9 + length > len(buf):
+                if opcode == 0x06:
+                    self._cut_chunk(file, out, pos)
                 out.damaged(file.path, "truncated record", pos, "the file ends inside it")
                 return
             if opcode == 0x02:  # footer: the end

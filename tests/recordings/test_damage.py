@@ -191,3 +191,22 @@ def test_a_message_the_bulk_decoder_refuses_goes_to_the_deserializer(tmp_path: P
             writer.write(conn, (i + 1) * 10**9, bytes(raw) + bytes(12))  # trailing bytes: neither decoder's layout
     with pytest.raises(RecordingError, match="does not decode as sensor_msgs/msg/JointState"):
         ingest([tmp_path / "bag"], IngestOptions())
+
+
+def test_cut_shared_rosbag2_salvages_the_same_traces_with_annotations_or_segments(shared: Path, tmp_path: Path) -> None:
+    from tests.conftest import load_arrays
+
+    folder = tmp_path / "coffee"
+    shutil.copytree(shared / "ros2" / "coffee", folder)
+    storage = damage.storage_file(folder)
+    storage.chmod(0o644)
+    storage.write_bytes(storage.read_bytes()[: int(storage.stat().st_size * 0.6)])
+    expected = [a[:, :7] for a in load_arrays("traces_coffee")]
+    by_annotations = ingest([folder], IngestOptions(salvage=True))
+    by_segments = ingest([folder], IngestOptions(salvage=True, segments=folder / "segments.csv"))
+    for result in (by_annotations, by_segments):
+        got = joints_by_trace_of(result)
+        assert 0 < len(got) < len(expected)
+        assert all(np.array_equal(g, expected[t["source_trace"]]) for g, t in zip(got, result.traces, strict=True))
+        assert any("lost" in note for note in result.notes)
+    assert [t["source_trace"] for t in by_annotations.traces] == [t["source_trace"] for t in by_segments.traces]
