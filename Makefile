@@ -22,6 +22,9 @@ test: $(STAMP)
 	bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest
 
+fuzz: $(STAMP)
+	$(BIN)/python -m tests.recordings.damage --runs 360 --workdir build/fuzz
+
 lint: $(STAMP)
 	$(BIN)/ruff check ferlctl tests benchmarks
 	$(BIN)/mypy
