@@ -198,7 +198,7 @@ def read_correction(path: Path, options: CorrectionOptions | None = None) -> Cor
         msg = f"{path}: name the JointState topic with `topic` (JointState topics: {listed})"
         raise UsageError(msg)
     wanted = [topic] + [t for t in (options.plan_topic, options.annotations) if recording.topics.get(t)]
-    data = recording.read(wanted)
+    data = recording.read(wanted).data
     samples = extract_joints(data[topic], path, fields=None, units=Units.rad)
     efforts = read_efforts(data[topic], samples.names, path)
     times = samples.header_times if samples.header_times is not None else samples.log_times
