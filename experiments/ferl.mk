@@ -1,0 +1,157 @@
+# FERL experiment batches as file targets, incremental in inputs *and* parameters.
+#
+# Every artefact lives under $(RUNS)/<study>/ (runs/ by default, never the source tree):
+#
+#   <study>/simulated.mcap       simulated recording (studies without a recording)
+#   <study>/traces.parquet       ferlctl ingest          <- recording files, scene, ingest.params
+#   <study>/states.parquet       ferlctl states
+#   <study>/testset.parquet      ferlctl testset         <- scene, testset.params
+#   <study>/subspace.json        ferlctl select-subspace (all traces; used by the 1-trace runs)
+#   <study>/traces-N/seed-S/     ferlctl learn-feature   <- states, learn.params (N, S in the path)
+#   <study>/report/              ferlctl evaluate of every N x seed <- features, testset, report.params
+#   <study>/subspace-tally.json  how often automatic selection chose the ground truth's subspace
+#   index.html, index.md         one page linking the per-study reports
+#
+# Parameters that are not in a path are written to <study>/*.params by $(call stamp,...) when
+# make reads this file; a .params file is rewritten only when its content changes, so its time
+# changes exactly when a parameter does, and make rebuilds what depends on it, and only that.
+#
+# A study is a name in STUDIES with variables <study>.gt, <study>.recording (empty: simulated),
+# <study>.scene and optionally <study>.ingest (extra ingest options, e.g. --topic, --segments),
+# <study>.simulate (simulate options), <study>.traces, <study>.seeds, <study>.note.
+# CONFIG=lab.mk is included after the defaults and may redefine all of them (see README.md).
+
+FERLCTL ?= .venv/bin/ferlctl
+PYTHON ?= .venv/bin/python
+RUNS ?= runs
+LAUNCH ?=
+# N = 1..10 traces, 10 seeds each (SEEDS: 0, 0,3,5 or 0-9)
+TRACES ?= 1 2 3 4 5 6 7 8 9 10
+SEEDS ?= 0-9
+EPOCHS ?= 100
+# auto: per-run held-out selection (runs with one trace reuse <study>/subspace.json); or e.g. positions
+SUBSPACE ?= auto
+SELECT_SEEDS ?= 0-9
+LEARN_ARGS ?=
+TESTSET_N ?= 10000
+TESTSET_SEED ?= 0
+EVALUATE_ARGS ?=
+# torch threads per learn-feature: empty = 1 under make -jN (N > 1), else ferlctl's default
+THREADS ?=
+DATA ?= ../shared/data/ferl
+
+_here := $(dir $(lastword $(MAKEFILE_LIST)))
+SCRIPTS ?= $(_here)../scripts
+
+ifneq ($(CONFIG),)
+include $(CONFIG)
+endif
+
+STUDIES ?=
+
+# ---- helpers -------------------------------------------------------------------------------
+comma := ,
+empty :=
+space := $(empty) $(empty)
+# 0-9,12 -> 0 1 2 ... 9 12
+expand_seeds = $(foreach x,$(subst $(comma), ,$1),$(if $(findstring -,$x),$(shell seq $(subst -, ,$x)),$x))
+# $(call stamp,FILE,CONTENT): write CONTENT to FILE only if it differs (content must not hold ').
+# Under make -n nothing is written: a stamp that would change becomes a forced target instead, so
+# the dry run lists exactly what a real run would rebuild.
+_flags := $(firstword $(MAKEFLAGS))
+dry_run := $(if $(findstring -,$(_flags))$(findstring =,$(_flags)),,$(findstring n,$(_flags)))
+_stamp_differs = $(shell [ "$$(cat '$1' 2>/dev/null)" = '$(strip $2)' ] || echo yes)
+stamp = $(if $(dry_run),$(if $(call _stamp_differs,$1,$2),$(eval _changed_stamps += $1)),$(shell \
+  mkdir -p $(dir $1) && if [ "$$(cat '$1' 2>/dev/null)" != '$(strip $2)' ]; then \
+  printf '%s\n' '$(strip $2)' > '$1.tmp' && mv '$1.tmp' '$1'; fi))
+# recipe-time (make -j is not visible to make 4.3 while it parses): --threads 1 under -jN, N > 1
+jobs_threads = $$(case " $$MAKEFLAGS " in *" -j1 "*) ;; *" -j"*) echo --threads 1;; esac)
+threads_arg = $(if $(THREADS),--threads $(THREADS),$(jobs_threads))
+# the files a recording consists of (a rosbag2 directory or a folder of bags: every file in it)
+recording_files = $(if $(wildcard $1/.),$(shell find $1 -type f | LC_ALL=C sort),$1)
+
+gt_of = $(or $($1.gt),$1)
+recording_of = $(or $($1.recording),$(RUNS)/$1/simulated.mcap)
+traces_of = $(or $($1.traces),$(TRACES))
+seeds_of = $(call expand_seeds,$(or $($1.seeds),$(SEEDS)))
+features_of = $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(RUNS)/$1/traces-$n/seed-$s/feature.json))
+feature_targets := $(foreach st,$(STUDIES),$(call features_of,$(st)))
+report_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/report/report.json)
+prepare_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/states.parquet $(RUNS)/$(st)/testset.parquet \
+  $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$(call traces_of,$(st)))),$(RUNS)/$(st)/subspace.json))
+
+# ---- per study rules ------------------------------------------------------------------------
+# $1 study, $2 N, $3 seed
+define feature_rule
+$(RUNS)/$1/traces-$2/seed-$3/feature.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params \
+  $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$2)),$(RUNS)/$1/subspace.json)
+	$$(LAUNCH) $$(FERLCTL) learn-feature $(RUNS)/$1/states.parquet --traces $2 --seeds $3 \
+	  $(if $(filter auto,$(SUBSPACE)),$(if $(filter 1,$2),--subspace-from $(RUNS)/$1/subspace.json,--subspace auto),--subspace $(SUBSPACE)) \
+	  --epochs $(EPOCHS) $(LEARN_ARGS) $$(threads_arg) -o $$(@D)
+endef
+
+define study_rules
+$(if $($1.recording),,$(call stamp,$(RUNS)/$1/simulate.params,gt=$(call gt_of,$1) scene=$($1.scene) args=$(or $($1.simulate),-n 20 --seed 0)))
+$(call stamp,$(RUNS)/$1/ingest.params,recording=$(call recording_of,$1) scene=$($1.scene) args=$($1.ingest))
+$(call stamp,$(RUNS)/$1/testset.params,scene=$($1.scene) n=$(TESTSET_N) seed=$(TESTSET_SEED))
+$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) args=$(LEARN_ARGS))
+$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(SUBSPACE) args=$(LEARN_ARGS))
+$(call stamp,$(RUNS)/$1/report.params,gt=$(call gt_of,$1) traces=$(call traces_of,$1) seeds=$(call seeds_of,$1) args=$(EVALUATE_ARGS))
+
+$(RUNS)/$1/simulated.mcap: $($1.scene) $(RUNS)/$1/simulate.params
+	$$(LAUNCH) $$(FERLCTL) simulate traces --gt $(call gt_of,$1) $(if $($1.scene),--scene $($1.scene)) \
+	  $(or $($1.simulate),-n 20 --seed 0) -o $$@
+
+$(RUNS)/$1/traces.parquet: $(call recording_files,$(call recording_of,$1)) $($1.scene) $(RUNS)/$1/ingest.params
+	$$(LAUNCH) $$(FERLCTL) ingest $(call recording_of,$1) $(if $($1.scene),--scene $($1.scene)) $($1.ingest) -o $$@
+
+$(RUNS)/$1/states.parquet: $(RUNS)/$1/traces.parquet
+	$$(LAUNCH) $$(FERLCTL) states $$< -o $$@
+
+$(RUNS)/$1/testset.parquet: $($1.scene) $(RUNS)/$1/testset.params
+	$$(LAUNCH) $$(FERLCTL) testset $(if $($1.scene),--scene $($1.scene)) -n $(TESTSET_N) --seed $(TESTSET_SEED) -o $$@
+
+# one trace cannot be split for held-out selection: select once on all traces, reuse it
+$(RUNS)/$1/subspace.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/select.params
+	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $$(threads_arg) -o $$@
+
+$(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(eval $(call feature_rule,$1,$n,$s))))
+
+$(RUNS)/$1/report/report.json: $(call features_of,$1) $(RUNS)/$1/testset.parquet $(RUNS)/$1/report.params
+	$$(LAUNCH) $$(FERLCTL) evaluate $(patsubst %/feature.json,%,$(call features_of,$1)) \
+	  --gt $(call gt_of,$1) --testset $(RUNS)/$1/testset.parquet $(EVALUATE_ARGS) -o $$(@D)
+
+$(RUNS)/$1/subspace-tally.json: $(call features_of,$1) $(SCRIPTS)/subspace_tally.py
+	$$(PYTHON) $(SCRIPTS)/subspace_tally.py --study $1 --gt $(call gt_of,$1) -o $$@ \
+	  $(call features_of,$1)
+
+.PHONY: $1
+$1: $(RUNS)/$1/report/report.json $(RUNS)/$1/subspace-tally.json
+endef
+
+$(foreach st,$(STUDIES),$(eval $(call study_rules,$(st))))
+
+# the index lists the studies and their notes: a stamp, so adding a study or a note rebuilds it
+$(call stamp,$(RUNS)/index.params,$(foreach st,$(STUDIES),$(st):$(call gt_of,$(st)):$(subst $(space),_,$($(st).note))))
+
+$(RUNS)/index.html: $(report_targets) $(foreach st,$(STUDIES),$(RUNS)/$(st)/subspace-tally.json) \
+  $(RUNS)/index.params $(SCRIPTS)/paper_index.py
+	$(PYTHON) $(SCRIPTS)/paper_index.py --runs $(RUNS) \
+	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$($(st).note)') -o $@
+
+ifneq ($(strip $(_changed_stamps)),)
+$(sort $(_changed_stamps)): _ferl_force
+	@echo "$@: parameters changed (make -n records nothing)"
+.PHONY: _ferl_force
+_ferl_force:
+endif
+
+.PHONY: features reports prepare list-targets list-prepare
+features: $(feature_targets)
+reports: $(report_targets)
+prepare: $(prepare_targets)
+# one per-run target per line: the units of a job array (prepare them first: scripts/slurm-array.sh)
+list-targets:
+	@printf '%s\n' $(feature_targets)
+list-prepare:
+	@printf '%s\n' $(prepare_targets)

@@ -1,0 +1,42 @@
+# The paper's feature study (FERL, HRI 2021, Sec. 5 / appendix): N = 1..10 traces x 10 seeds,
+# learn -> evaluate per feature, one report per feature and an index page.
+#
+#   make -f experiments/paper.mk paper-features                 # everything, serial
+#   make -f experiments/paper.mk -j 2 paper-features            # two trainings at a time
+#   make -f experiments/paper.mk paper-features SEEDS=0-4 TRACES="1 5 10" EPOCHS=20
+#   make -f experiments/paper.mk laptop laptop.recording=$(DATA)/ros1/laptop
+#   make -f experiments/paper.mk paper-features CONFIG=mylab.mk  # a lab's own recordings
+#
+# (the top-level Makefile has `make paper-features`, which sets up .venv first)
+_paper_dir := $(dir $(lastword $(MAKEFILE_LIST)))
+DATA ?= ../shared/data/ferl
+SCENES ?= $(_paper_dir)../examples/scenes
+
+# the shared real traces (rosbag2 recordings of the published FERL traces)
+STUDIES ?= laptop coffee proxemics between_objects table
+laptop.recording ?= $(DATA)/ros2/laptop
+laptop.scene ?= $(SCENES)/laptop.yaml
+coffee.recording ?= $(DATA)/ros2/coffee
+coffee.scene ?= $(SCENES)/laptop.yaml
+proxemics.recording ?= $(DATA)/ros2/proxemics
+proxemics.scene ?= $(SCENES)/laptop.yaml
+between_objects.recording ?= $(DATA)/ros2/betweenobjects
+between_objects.scene ?= $(SCENES)/between_objects.yaml
+between_objects.note ?= without start/end labels: the shared recordings have none, and ferlctl has no rating option (labels would come in through ingest --segments CSV start_label,end_label)
+# the simulated teacher of the table feature: 20 traces, seed 0
+table.recording ?=
+table.scene ?= $(SCENES)/laptop.yaml
+table.simulate ?= -n 20 --seed 0
+table.note ?= simulated traces (ferlctl simulate traces --gt table)
+
+include $(_paper_dir)ferl.mk
+
+.DEFAULT_GOAL := paper-features
+.PHONY: paper-features paper-rewards
+paper-features: $(RUNS)/index.html
+
+paper-rewards:
+	@echo "paper-rewards: not available yet. The reward study needs 'ferlctl irl'," >&2
+	@echo "  'ferlctl learn-reward' and 'ferlctl evaluate-reward', which ferlctl does not have" >&2
+	@echo "  (it has reward init/show, pairs and plan only)." >&2
+	@exit 2

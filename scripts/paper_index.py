@@ -1,0 +1,59 @@
+"""The index page of a batch: one row per study, linking its report, with MSE_norm by number of
+traces (mean +- s.e. over seeds, from report.json) and the subspace-selection tally."""
+
+from __future__ import annotations
+
+import argparse
+import html
+import json
+import os
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", required=True)
+    ap.add_argument("--study", action="append", default=[], help="name|gt|recording|note")
+    ap.add_argument("-o", "--output", required=True)
+    a = ap.parse_args()
+    runs = Path(a.runs)
+    rows, md = [], ["# FERL feature study", "", "| study | ground truth | recording | MSE_norm by N (mean ± s.e.) | selection chose truth | note |", "| --- | --- | --- | --- | --- | --- |"]
+    for spec in a.study:
+        name, gt, recording, note = (spec.split("|", 3) + ["", "", ""])[:4]
+        rep = json.loads((runs / name / "report" / "report.json").read_text())
+        groups = rep.get("groups", {})
+        curve = "; ".join(
+            f"{n}: {g['all']['mse_norm']['mean']:.3f} ± {g['all']['mse_norm']['sem']:.3f} ({g['all']['mse_norm']['n']})"
+            for n, g in sorted(groups.items(), key=lambda kv: int(kv[0]))
+        )
+        tally_file = runs / name / "subspace-tally.json"
+        sel = "-"
+        if tally_file.exists():
+            t = json.loads(tally_file.read_text())
+            if t["selected"]:
+                sel = f"{t['correct']} of {t['selected']} ({t['truth_subspace']})"
+        rows.append(
+            f"<tr><td><a href='{html.escape(name)}/report/report.html'>{html.escape(name)}</a></td>"
+            f"<td>{html.escape(gt)}</td><td>{html.escape(recording)}</td><td>{html.escape(curve)}</td>"
+            f"<td>{html.escape(sel)}</td><td>{html.escape(note)}</td></tr>"
+        )
+        md.append(f"| [{name}]({name}/report/report.html) | {gt} | {recording} | {curve} | {sel} | {note} |")
+    page = (
+        "<!doctype html><meta charset='utf-8'><title>FERL feature study</title>"
+        "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:4px;vertical-align:top}"
+        "table{border-collapse:collapse}</style><h1>FERL feature study</h1>"
+        "<p>MSE_norm on the uniform test set by number of traces N (mean ± standard error over seeds, "
+        "number of seeds in parentheses); read the constant-predictor columns in each report beside it. "
+        "Selection: runs with N ≥ 2 where automatic subspace selection chose the ground truth's subspace "
+        "(runs with one trace reuse a selection made on all traces).</p>"
+        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>MSE_norm by N</th>"
+        "<th>selection chose truth</th><th>note</th></tr>" + "".join(rows) + "</table>\n"
+    )
+    for path, text in ((a.output, page), (str(Path(a.output).with_suffix(".md")), "\n".join(md) + "\n")):
+        Path(path + ".tmp").write_text(text)
+        os.replace(path + ".tmp", path)
+    print(f"index: {a.output}")
+
+
+if __name__ == "__main__":
+    main()
