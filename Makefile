@@ -34,3 +34,26 @@ bench: $(STAMP)
 
 clean:
 	rm -rf build
+
+# Batches (experiments/README.md). Variables on the command line (RUNS, SEEDS, TRACES, EPOCHS,
+# CONFIG, LAUNCH, ...) and -j reach experiments/paper.mk.
+PAPER_MK := experiments/paper.mk
+.PHONY: paper-features paper-rewards paper-list-targets slurm-up slurm-down slurm-array
+paper-features: $(STAMP)
+	$(MAKE) -f $(PAPER_MK) paper-features
+
+paper-rewards:
+	$(MAKE) -f $(PAPER_MK) paper-rewards
+
+paper-list-targets:
+	@$(MAKE) -s --no-print-directory -f $(PAPER_MK) list-targets
+
+slurm-up:
+	bash scripts/slurm-up.sh
+
+slurm-down:
+	bash scripts/slurm-down.sh
+
+# writes $(RUNS)/slurm/paper.sbatch (a job array over paper-list-targets); SUBMIT=1 submits it
+slurm-array: $(STAMP)
+	bash scripts/slurm-array.sh -f $(PAPER_MK) $(if $(SUBMIT),--submit) -o $(or $(RUNS),runs)/slurm -- paper-features

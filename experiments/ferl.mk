@@ -60,6 +60,9 @@ expand_seeds = $(foreach x,$(subst $(comma), ,$1),$(if $(findstring -,$x),$(shel
 # the dry run lists exactly what a real run would rebuild.
 _flags := $(firstword $(MAKEFLAGS))
 dry_run := $(if $(findstring -,$(_flags))$(findstring =,$(_flags)),,$(findstring n,$(_flags)))
+# goals that build nothing record nothing either
+_quiet_goals := list-targets list-prepare paper-rewards help
+dry_run := $(or $(dry_run),$(if $(MAKECMDGOALS),$(if $(filter-out $(_quiet_goals),$(MAKECMDGOALS)),,yes)))
 _stamp_differs = $(shell [ "$$(cat '$1' 2>/dev/null)" = '$(strip $2)' ] || echo yes)
 stamp = $(if $(dry_run),$(if $(call _stamp_differs,$1,$2),$(eval _changed_stamps += $1)),$(shell \
   mkdir -p $(dir $1) && if [ "$$(cat '$1' 2>/dev/null)" != '$(strip $2)' ]; then \
