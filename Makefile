@@ -56,4 +56,4 @@ slurm-down:
 
 # writes $(RUNS)/slurm/paper.sbatch (a job array over paper-list-targets); SUBMIT=1 submits it
 slurm-array: $(STAMP)
-	bash scripts/slurm-array.sh -f $(PAPER_MK) $(if $(SUBMIT),--submit) -o $(or $(RUNS),runs)/slurm -- paper-features
+	bash scripts/slurm-array.sh -f $(PAPER_MK) $(if $(SUBMIT),--submit) -o $(or $(RUNS),runs)/slurm $(MAKEOVERRIDES)
