@@ -22,7 +22,8 @@ def test_rerun_seeds_recording(tmp_path):
         "learn-feature traces-2/seed-0", "testset laptop/testset.parquet", "evaluate laptop/report",
     ])
     again = make(*base, ros2, "SEEDS=0")
-    assert "Nothing to be done" in again and not ferl_commands(again)
+    assert "Nothing to be done" in again
+    assert not ferl_commands(again)
 
     # SEEDS=0 -> 0-1: one new training and the report, nothing else
     seeds = ferl_commands(make(*base, ros2, "SEEDS=0-1"))

@@ -31,16 +31,17 @@ def slurm(tmp_path_factory):
     e = env() | {"SLURM_DIR": str(d), "SLURM_CTLD_PORT": "16917", "SLURM_SLURMD_PORT": "16918"}
     try:
         up = subprocess.run(["bash", str(REPO / "scripts" / "slurm-up.sh")], env=e,
-                            capture_output=True, text=True, timeout=600)
+                            capture_output=True, text=True, check=False, timeout=600)
         if up.returncode:
             pytest.skip(f"Slurm could not be started: {up.stderr.strip()[-500:]}")
         yield d, {"SLURM_CONF": str(d / "slurm.conf")}
     finally:
-        subprocess.run(["bash", str(REPO / "scripts" / "slurm-down.sh")], env=e, timeout=60)
+        subprocess.run(["bash", str(REPO / "scripts" / "slurm-down.sh")], env=e, timeout=60, check=False)
 
 
 def numbers(runs: Path) -> tuple[dict[str, bytes], list]:
-    weights = {str(p.relative_to(runs)): p.read_bytes() for p in sorted(runs.glob("laptop/traces-*/seed-*/weights.safetensors"))}
+    files = sorted(runs.glob("laptop/traces-*/seed-*/weights.safetensors"))
+    weights = {str(p.relative_to(runs)): p.read_bytes() for p in files}
     report = json.loads((runs / "laptop" / "report" / "report.json").read_text())
     return weights, [report["groups"], [f["metrics"] for f in report["features"]]]
 
@@ -72,7 +73,7 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
         ["salloc", "-n2", "-c1", "--job-name=ferl-srun", "make", "--no-print-directory", "-j2", *common,
          f"RUNS={srun_runs}", f"LAUNCH=srun -n1 -c1 --exclusive {logger}", "laptop",
          f"FERLCTL={sys.executable} -m ferlctl", f"PYTHON={sys.executable}"],
-        cwd=REPO, env=env() | senv, capture_output=True, text=True, timeout=300,
+        cwd=REPO, env=env() | senv, capture_output=True, text=True, check=False, timeout=300,
     )
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     srun_time = time.monotonic() - t
@@ -81,7 +82,9 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
     assert numbers(srun_runs) == want
     lines = steps.read_text().split("\n")[:-1]
     jobs = {line.split(".")[0] for line in lines}
-    assert len(lines) == 3 and len(jobs) == 1 and jobs != {""}, lines  # 3 steps of one allocation
+    assert len(lines) == 3, lines  # 3 steps of one allocation
+    assert len(jobs) == 1, lines
+    assert jobs != {""}, lines
 
     # 2. a generated job array: prepare -> array task i = target i -> final report
     array_runs = tmp_path / "array"
@@ -92,12 +95,12 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
         ["bash", "scripts/slurm-array.sh", "-f", "experiments/paper.mk", "-o", str(out), "--final", "laptop",
          "--submit", *common[2:], f"RUNS={array_runs}",
          f"FERLCTL={sys.executable} -m ferlctl", f"PYTHON={sys.executable}"],
-        cwd=REPO, env=env() | senv, capture_output=True, text=True, timeout=60,
+        cwd=REPO, env=env() | senv, capture_output=True, text=True, check=False, timeout=60,
     )
     assert sub.returncode == 0, sub.stderr
     ids = dict(line.split() for line in (out / "jobs.txt").read_text().splitlines())
     while time.monotonic() - t < 240:
-        q = subprocess.run(["squeue", "-h", "-o", "%i"], env=env() | senv, capture_output=True, text=True)
+        q = subprocess.run(["squeue", "-h", "-o", "%i"], env=env() | senv, capture_output=True, text=True, check=False)
         if not q.stdout.strip():
             break
         time.sleep(1)
@@ -109,5 +112,6 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
     assert sorted(t.split()[0] for t in tasks) == [f"{ids['array']}_0", f"{ids['array']}_1"]
     comp = (sdir / "log" / "jobcomp.txt").read_text()
     for name in ("prepare", "array", "final"):
-        assert f"JobId={ids[name]} " in comp and "JobState=COMPLETED" in comp
+        assert f"JobId={ids[name]} " in comp
+    assert "JobState=COMPLETED" in comp
     print(f"srun: {srun_time:.1f} s, array: {array_time:.1f} s")
