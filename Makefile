@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= build/demo
 
-.PHONY: setup demo test lint bench experiments clean
+.PHONY: setup demo test test-slow fuzz lint bench experiments clean
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
@@ -21,6 +21,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	bash scripts/ensure-browser.sh
 	$(BIN)/python -m pytest
+
+# the slow ones: batches through make and a one-node Slurm cluster, whole simulated sessions
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow
 
 fuzz: $(STAMP)
 	$(BIN)/python -m tests.recordings.damage --runs 360 --workdir build/fuzz

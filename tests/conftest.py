@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -83,3 +84,18 @@ def validate_artefact(path: Path, schema_name: str) -> dict[str, object]:
     reg = Registry().with_resources((uri, Resource.from_contents(contents)) for uri, contents in registry.items())
     jsonschema.Draft202012Validator(schema, registry=reg).validate(doc)
     return doc
+
+
+# Slow tests (batches through make and Slurm, whole simulated teaching sessions) run in `make test-slow`.
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: takes tens of seconds (run with -m slow or FERLCTL_SLOW_TESTS=1)")
+    config.addinivalue_line("markers", "slurm: brings up a one-node Slurm cluster (root, apt)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if os.environ.get("FERLCTL_SLOW_TESTS") or "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow: run with -m slow or FERLCTL_SLOW_TESTS=1")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

@@ -38,6 +38,7 @@ def test_task_1_push_is_unexplained_until_the_laptop_feature_is_added(model: Rob
     assert step.ground_truth_after < step.ground_truth_before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "task",
     [
