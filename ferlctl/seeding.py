@@ -8,6 +8,9 @@
 | ``Stream.traces``   | ``numpy.default_rng([seed, 1])``       | which traces a seed trains on           |
 | ``Stream.selection``| ``numpy.default_rng([seed, 2])``       | subspace selection's half split         |
 | ``Stream.pushes``   | ``numpy.default_rng([seed, 3])``       | the simulated person's push noise       |
+| ``Stream.demos``    | ``numpy.default_rng([seed, 4])``       | which demonstrations a run uses, the    |
+|                     |                                        | simulated demonstrator's noise          |
+| ``Stream.irl``      | ``numpy.default_rng([seed, 5])``       | IRL pair order and induced-sample noise |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
 
@@ -31,6 +34,8 @@ class Stream(IntEnum):
     traces = 1
     selection = 2
     pushes = 3
+    demos = 4
+    irl = 5
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:

@@ -35,7 +35,7 @@ from ferlctl.kinematics.model import RobotModel
 from ferlctl.reward.terms import build_cost
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Mapping
 
     from ferlctl.reward.terms import Reward
     from ferlctl.scene import Objects
@@ -170,6 +170,7 @@ class Planner:
         model: RobotModel | None = None,
         problem: Problem | None = None,
         dtype: torch.dtype = torch.float32,
+        modules: Mapping[str, torch.nn.Module] | None = None,
     ) -> None:
         self.problem = problem or Problem()
         self.reward = reward
@@ -177,7 +178,8 @@ class Planner:
         self.builder = RawStateBuilder(self.model, list(objects))
         self.layout = self.builder.layout
         self.dtype = dtype
-        self.cost = build_cost(reward, self.layout, dtype=dtype)
+        # modules: in-memory state modules by term name, e.g. an IRL network in training
+        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules)
         self.term_names = [t.name for t in reward.terms]
         computed = self.cost.state_names + self.cost.path_names
         self._score_order = [computed.index(name) for name in self.term_names]

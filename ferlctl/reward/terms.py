@@ -3,7 +3,9 @@
 cost(s) = sum_k theta_k phi_k(s) / range_k and reward = -cost. A term's feature is a ground-truth task
 feature by name (divided by the authors' range, e.g. laptop 0.3), a FEATURE_DIR, or an ensemble folder
 of ``seed-*/`` FEATURE_DIRs whose normalised outputs are averaged (learned features are in [0, 1], range
-1). ``efficiency`` is a path term, sum ||q_t - q_{t-1}||^2 / 0.22 over consecutive configurations: it
+1), or an IRL folder (``irl.json`` + safetensors, :mod:`ferlctl.reward.irl`): a deep MaxEnt IRL cost
+network, unnormalised as the authors plan with it. ``efficiency`` is a path term, sum ||q_t - q_{t-1}||^2 / 0.22
+over consecutive configurations: it
 is not a function of one state, so :class:`RewardCost` carries its coefficient for the planner and the
 scorer to apply. See schemas/reward.schema.json.
 """
@@ -25,7 +27,7 @@ from ferlctl.features.store import ensemble_members, is_feature_dir, load_featur
 from ferlctl.groundtruth import BUILTIN, ENTRY_POINT_GROUP, resolve
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Mapping, Sequence
 
     from ferlctl.features.store import LoadedFeature
     from ferlctl.kinematics.layout import StateLayout
@@ -44,7 +46,9 @@ AUTHORS_RANGES = {
     "between_objects": 0.2,
 }
 LEARNED_RANGE = 1.0
-KINDS = ("ground_truth", "efficiency", "feature", "ensemble")
+KINDS = ("ground_truth", "efficiency", "feature", "ensemble", "irl")
+#: Kinds whose feature is a folder (``path``).
+FOLDER_KINDS = ("feature", "ensemble", "irl")
 #: Objects each built-in ground truth reads; ``between_objects`` takes object1/object2 or the first two.
 _NEEDS_OBJECTS: dict[str, tuple[str, ...]] = {"laptop": ("laptop",), "human": ("human",), "proxemics": ("human",)}
 
@@ -66,6 +70,8 @@ class Term:
             return f"ground truth {self.feature}"
         if self.kind == EFFICIENCY:
             return "efficiency (sum of squared joint steps)"
+        if self.kind == "irl":
+            return f"deep MaxEnt IRL cost {self.path}"
         return f"{'ensemble' if self.kind == 'ensemble' else 'feature'} {self.path}"
 
 
@@ -101,11 +107,18 @@ def _positive_range(value: float, where: str) -> float:
 
 
 def _folder_kind(folder: Path, where: str) -> str:
+    from ferlctl.reward.irl import is_irl_dir
+
     if is_feature_dir(folder):
         return "feature"
     if ensemble_members(folder):
         return "ensemble"
-    msg = f"{where}: {folder} is neither a FEATURE_DIR (feature.json) nor an ensemble folder (seed-*/feature.json)"
+    if is_irl_dir(folder):
+        return "irl"
+    msg = (
+        f"{where}: {folder} is neither a FEATURE_DIR (feature.json), an ensemble folder (seed-*/feature.json) "
+        "nor an IRL folder (irl.json)"
+    )
     raise ArtefactError(msg)
 
 
@@ -229,7 +242,7 @@ def _read_term(raw: Any, path: Path, index: int) -> Term:
         msg = f"{where}: range {numbers['range']} must be positive"
         raise ArtefactError(msg)
     kind = raw["kind"]
-    if kind in ("feature", "ensemble"):
+    if kind in FOLDER_KINDS:
         if not isinstance(raw.get("path"), str):
             msg = f"{where}: a {kind} term needs a 'path'"
             raise ArtefactError(msg)
@@ -239,7 +252,7 @@ def _read_term(raw: Any, path: Path, index: int) -> Term:
             msg = f"{where}: feature folder {folder} does not exist"
             raise ArtefactError(msg)
         if _folder_kind(folder, where) != kind:
-            msg = f"{where}: {folder} is not a{'n ensemble folder' if kind == 'ensemble' else ' FEATURE_DIR'}"
+            msg = f"{where}: {folder} is not {_FOLDER_NAMES[kind]}"
             raise ArtefactError(msg)
         return Term(raw["name"], kind, numbers["weight"], numbers["range"], path=folder)
     feature = raw.get("feature")
@@ -247,6 +260,9 @@ def _read_term(raw: Any, path: Path, index: int) -> Term:
         msg = f"{where}: a {kind} term needs a 'feature' name"
         raise ArtefactError(msg)
     return Term(raw["name"], kind, numbers["weight"], numbers["range"], feature=feature)
+
+
+_FOLDER_NAMES = {"feature": "a FEATURE_DIR", "ensemble": "an ensemble folder", "irl": "an IRL folder"}
 
 
 class _LearnedTerm(torch.nn.Module):
@@ -282,9 +298,17 @@ class RewardCost(torch.nn.Module):
     (``path_names``), applied to squared joint steps by the planner and the scorer.
     """
 
-    def __init__(self, reward: Reward, layout: StateLayout, *, dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        reward: Reward,
+        layout: StateLayout,
+        *,
+        dtype: torch.dtype = torch.float32,
+        modules: Mapping[str, torch.nn.Module] | None = None,
+    ) -> None:
         super().__init__()
         self.layout = layout
+        self._given = dict(modules or {})
         state = [t for t in reward.terms if t.kind != EFFICIENCY]
         path = [t for t in reward.terms if t.kind == EFFICIENCY]
         self.state_names = [t.name for t in state]
@@ -310,6 +334,10 @@ class RewardCost(torch.nn.Module):
             function = _ground_truth(term.feature, where)
             layout = self.layout
             return lambda states: function(states, layout)
+        if term.name in self._given or term.kind == "irl":
+            module = self._given[term.name] if term.name in self._given else self._irl(term, dtype)
+            self.learned.append(module)
+            return module
         assert term.path is not None
         paths = [term.path] if term.kind == "feature" else ensemble_members(term.path)
         members = [load_feature(p) for p in paths]
@@ -330,6 +358,12 @@ class RewardCost(torch.nn.Module):
         module = _LearnedTerm(members, [self.layout.columns.index(c) for c in columns], dtype)
         self.learned.append(module)
         return module
+
+    def _irl(self, term: Term, dtype: torch.dtype) -> torch.nn.Module:
+        from ferlctl.reward.irl import IrlCost, load_irl
+
+        assert term.path is not None
+        return IrlCost(load_irl(term.path), self.layout, dtype=dtype)
 
     def _check_objects(self, feature: str, where: str) -> None:
         have = self.layout.objects
@@ -360,6 +394,13 @@ class RewardCost(torch.nn.Module):
         return self.features(states) @ self.state_weights
 
 
-def build_cost(reward: Reward, layout: StateLayout, *, dtype: torch.dtype = torch.float32) -> RewardCost:
-    """A reward's differentiable per-state cost on raw states of ``layout`` (checks objects and columns)."""
-    return RewardCost(reward, layout, dtype=dtype)
+def build_cost(
+    reward: Reward,
+    layout: StateLayout,
+    *,
+    dtype: torch.dtype = torch.float32,
+    modules: Mapping[str, torch.nn.Module] | None = None,
+) -> RewardCost:
+    """A reward's differentiable per-state cost on raw states of ``layout`` (checks objects and columns);
+    ``modules`` gives in-memory state modules (states (B, D) -> (B,)) by term name, e.g. a network in training."""
+    return RewardCost(reward, layout, dtype=dtype, modules=modules)
