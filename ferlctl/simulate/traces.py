@@ -24,6 +24,7 @@ from ferlctl.seeding import rng as seeded_rng
 from ferlctl.vocabulary import Format, Order
 
 if TYPE_CHECKING:
+
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
 
