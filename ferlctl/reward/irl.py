@@ -273,6 +273,19 @@ def maxent_loop(
     return losses
 
 
+def maxent_step(
+    cost: torch.nn.Module, optimiser: torch.optim.Optimizer, demo: torch.Tensor, sampled: torch.Tensor
+) -> float:
+    """One step on ``sum_t C(demo_t) - mean_s sum_t C(sampled_st)`` for a demonstration's states (N, D) and
+    its induced samples' (S, N, D): lowers the cost along the demonstration, raises it along the samples."""
+    values = cost(torch.cat([demo, sampled.reshape(-1, sampled.shape[-1])]))
+    loss = values[: len(demo)].sum() - values[len(demo) :].sum() / len(sampled)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return float(loss.detach())
+
+
 @dataclass(frozen=True)
 class IrlOptions:
     """ME-IRL: the authors' optimiser settings, network shape, input columns (groups) and MaxEnt loop."""
@@ -324,13 +337,7 @@ def deep_maxent_irl(
     optimiser = torch.optim.Adam(network.parameters(), lr=options.lr, weight_decay=options.weight_decay)
 
     def update(pair: int, sampled: torch.Tensor) -> float:
-        values = cost(torch.cat([demo_states[pair], sampled.reshape(-1, sampled.shape[-1])]))
-        steps = demo_states.shape[1]
-        loss = values[:steps].sum() - values[steps:].sum() / len(sampled)
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-        return float(loss.detach())
+        return maxent_step(cost, optimiser, demo_states[pair], sampled)
 
     losses = maxent_loop(planner, demos, options.maxent, update, progress, "IRL iterations")
     with torch.no_grad():
