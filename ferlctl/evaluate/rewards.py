@@ -8,9 +8,12 @@ Behaviour accuracy: plan pairs under a learned reward and under the ground truth
 what the ground-truth planner minimises (its objective: 0.22 joint-velocity efficiency + ground-truth
 features along the path, plus the table penalty). The table feature (EE height) can be negative, so the
 authors' ratio of rewards to the ground truth's is not meaningful; we report the regret relative to the
-straight line, (C(plan) - C(gt plan)) / (C(straight line) - C(gt plan)): 0 is as good as the ground
-truth's plan, 1 as bad as not planning, negative when the plan found a better basin. Pairs where the
-ground-truth plan gains less than ``min_gain`` over the straight line are left out (nothing to learn there).
+straight line, (C(plan) - C*) / (C(straight line) - C*), with C* the best ground-truth cost known for the
+pair: the minimum over the ground truth's own plan (``reference`` solver, restarts by default, since a
+local optimum of the ground truth can be beaten by another reward's plan) and every evaluated plan. So
+0 is the best plan known, 1 as bad as not planning; the ground truth's own plan is reported too (its
+regret measures the planner). Pairs where C* gains less than ``min_gain`` (relative) over the straight
+line are left out (nothing to learn there).
 Also the authors' metric: mean EE distance between induced and demonstrated trajectories
 (``calculate_MEIRL_trajs_distance``: per waypoint, mean over waypoints, then over demonstrations).
 """
@@ -24,7 +27,7 @@ import numpy as np
 import torch
 
 from ferlctl.errors import EvaluationError
-from ferlctl.planning.optimizer import Planner, straight_line
+from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.planning.pairs import ee_positions
 from ferlctl.reward.terms import build_cost
 
@@ -33,11 +36,14 @@ if TYPE_CHECKING:
 
     from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.planning.optimizer import Solver
     from ferlctl.planning.pairs import Pairs
     from ferlctl.reward.demos import Demos
     from ferlctl.reward.terms import Reward
     from ferlctl.scene import Objects
+
+
+#: How the ground truth's own plans are found: more iterations and restarts than a learned reward's.
+REFERENCE = Solver(iterations=100, restarts=4)
 
 
 def state_costs(reward: Reward, states: np.ndarray, layout: StateLayout, chunk: int = 8192) -> np.ndarray:
@@ -92,9 +98,11 @@ def behaviour_accuracy(
     *,
     model: RobotModel,
     solver: Solver | None = None,
+    reference: Solver | None = None,
     min_gain: float = 1e-3,
 ) -> dict[str, Behaviour]:
-    """Behaviour of each named reward's plans, and of the ground truth's own (key ``ground truth``)."""
+    """Behaviour of each named reward's plans (``solver``) and of the ground truth's own (key ``ground truth``,
+    planned with ``reference``)."""
     judge = Planner(truth, objects, model=model)
 
     def cost(knots: np.ndarray | torch.Tensor) -> np.ndarray:
@@ -102,20 +110,18 @@ def behaviour_accuracy(
             objective, penalty = judge.objective(torch.as_tensor(knots, dtype=judge.dtype))
         return (objective + penalty).double().numpy()
 
-    best = judge.plan(pairs.starts, pairs.goals, solver)
-    reference = cost(best.knots)
-    line = straight_line(torch.as_tensor(pairs.starts), torch.as_tensor(pairs.goals), judge.problem.knots)
-    gain = cost(line) - reference
-    counted = gain > min_gain * np.maximum(1.0, np.abs(reference))
-    results = {"ground truth": best}
+    plans = {"ground truth": judge.plan(pairs.starts, pairs.goals, reference or REFERENCE)}
     for name, reward in rewards.items():
-        results[name] = Planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver)
-    report = {}
-    for name, plan in results.items():
-        value = cost(plan.knots)
-        regret = np.where(counted, (value - reference) / np.where(counted, gain, 1.0), np.nan)
-        report[name] = Behaviour(value, regret, plan.violation)
-    return report
+        plans[name] = Planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver)
+    costs = {name: cost(plan.knots) for name, plan in plans.items()}
+    best = np.min(np.stack(list(costs.values())), 0)
+    line = straight_line(torch.as_tensor(pairs.starts), torch.as_tensor(pairs.goals), judge.problem.knots)
+    gain = cost(line) - best
+    counted = gain > min_gain * np.maximum(1.0, np.abs(best))
+    return {
+        name: Behaviour(value, np.where(counted, (value - best) / np.where(counted, gain, 1.0), np.nan), plan.violation)
+        for (name, plan), value in zip(plans.items(), costs.values(), strict=True)
+    }
 
 
 def demo_distance(reward: Reward, demos: Demos, *, model: RobotModel, solver: Solver | None = None) -> float:
