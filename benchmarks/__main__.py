@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-SUITES = ["ingest", "kinematics", "learning", "planning"]
+SUITES = ["ingest", "kinematics", "learning", "planning", "irl"]
 
 
 def main() -> None:
