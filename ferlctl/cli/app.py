@@ -14,7 +14,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from ferlctl import __version__
-from ferlctl.cli import corrections, evaluate, features, ingest, reward, simulate, states
+from ferlctl.cli import corrections, evaluate, features, ingest, irl, reward, simulate, states
 from ferlctl.cli.options import flag, render_message, render_value
 from ferlctl.errors import FerlError
 
@@ -65,6 +65,7 @@ app.command("testset", cls=Command)(evaluate.testset)
 app.command("evaluate", cls=Command)(evaluate.evaluate)
 simulate_app.command("traces", cls=Command)(simulate.simulate_traces)
 simulate_app.command("corrections", cls=Command)(corrections.simulate_corrections)
+simulate_app.command("demos", cls=Command)(irl.simulate_demos)
 app.add_typer(simulate_app, name="simulate")
 reward_app.command("init", cls=Command)(reward.reward_init)
 reward_app.command("show", cls=Command)(reward.reward_show)
@@ -72,6 +73,9 @@ app.add_typer(reward_app, name="reward")
 app.command("pairs", cls=Command)(reward.pairs)
 app.command("plan", cls=Command)(reward.plan)
 app.command("correct", cls=Command)(corrections.correct)
+app.command("irl", cls=Command)(irl.irl)
+app.command("learn-reward", cls=Command)(irl.learn_reward)
+app.command("evaluate-reward", cls=Command)(irl.evaluate_reward)
 
 
 def _version(value: bool) -> None:

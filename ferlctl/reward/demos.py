@@ -108,6 +108,6 @@ def choose_demos(demos: Demos, count: int | None, *, seed: int) -> Demos:
         return demos
     if not 1 <= count <= len(demos.ids):
         msg = f"asked for {count} demonstrations, the file holds {len(demos.ids)}"
-        raise UsageError(msg, parameter="count", value=count)
+        raise UsageError(msg, parameter="demos", value=count)
     chosen = rng(seed, Stream.demos).choice(len(demos.ids), size=count, replace=False)
     return demos.subset([demos.ids[i] for i in sorted(chosen)])
