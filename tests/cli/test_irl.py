@@ -1,0 +1,70 @@
+"""The reward-from-demonstrations commands as a user runs them, on simulated task-1 demonstrations."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ferlctl.reward import read_reward
+from tests.cli.conftest import SCENE
+from tests.conftest import assert_user_error, run_cli
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("demos")
+    assert run_cli("simulate", "demos", "--task", "1", "--scene", SCENE, "-n", "3", "-o", tmp / "d.mcap").code == 0
+    assert run_cli("ingest", tmp / "d.mcap", "--kind", "demos", "-o", tmp / "d.parquet").code == 0
+    return tmp / "d.parquet"
+
+
+def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None:
+    short = ("--scene", SCENE, "--iterations", "2")
+    irl = run_cli("irl", demos, "--known", "table", *short, "-o", tmp_path / "irl")
+    assert irl.code == 0, irl.stderr
+    assert (tmp_path / "irl" / "REWARD.json").is_file()
+    weights = run_cli(
+        "learn-reward", demos, "--feature", "table", "--feature", "laptop", *short, "-o", tmp_path / "w.json"
+    )
+    assert weights.code == 0, weights.stderr
+    assert set(read_reward(tmp_path / "w.json").weights()) == {"table", "laptop"}
+    truth, tests, pairs = tmp_path / "truth.json", tmp_path / "t.parquet", tmp_path / "p.parquet"
+    assert (
+        run_cli("reward", "init", "--term", "coffee=0", "--term", "table=10", "--term", "laptop=10", "-o", truth).code
+        == 0
+    )
+    assert run_cli("testset", "--scene", SCENE, "-n", "300", "-o", tests).code == 0
+    assert run_cli("pairs", "-n", "3", "-o", pairs).code == 0
+    scored = run_cli(
+        "evaluate-reward",
+        tmp_path / "irl" / "REWARD.json",
+        tmp_path / "w.json",
+        truth,
+        "--gt-reward",
+        truth,
+        "--testset",
+        tests,
+        "--pairs",
+        pairs,
+        "--scene",
+        SCENE,
+        "-o",
+        tmp_path / "r.json",
+    )
+    assert scored.code == 0, scored.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["reward_mse"][str(truth)] == pytest.approx(0.0, abs=1e-12)
+    assert all(0.0 <= v <= 1.0 for v in report["reward_mse"].values())
+
+
+def test_demonstration_commands_refuse_bad_input(demos: Path, tmp_path: Path) -> None:
+    out = tmp_path / "x"
+    assert_user_error(run_cli("irl", demos, "--scene", SCENE, "--demos", "9", "-o", out), 2, "--demos 9", "holds 3")
+    traces = tmp_path / "traces.parquet"
+    assert run_cli("simulate", "traces", "--gt", "table", "-n", "2", "-o", tmp_path / "s.mcap").code == 0
+    assert run_cli("ingest", tmp_path / "s.mcap", "-o", traces).code == 0
+    assert_user_error(run_cli("irl", traces, "--scene", SCENE, "-o", out), 1, "not task demonstrations")
+    assert_user_error(run_cli("simulate", "demos", "--task", "7", "-o", out), 2, "--task 7")
+    assert not out.exists()
