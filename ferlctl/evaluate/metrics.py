@@ -64,3 +64,8 @@ def aggregate(values: list[float]) -> dict[str, float]:
     array = np.asarray(values, dtype=float)
     sem = float(array.std(ddof=1) / np.sqrt(len(array))) if len(array) > 1 else 0.0
     return {"mean": float(array.mean()), "sem": sem, "n": len(array)}
+
+
+def best_constant(mse_zero: float, mse_mean: float) -> tuple[str, float]:
+    """The better constant predictor, named for a reader ("predicting 0"), and its MSE: the bar a feature must clear."""
+    return min((("predicting 0", mse_zero), ("predicting the test-set mean", mse_mean)), key=lambda c: c[1])

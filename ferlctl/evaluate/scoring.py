@@ -27,12 +27,11 @@ if TYPE_CHECKING:
 
 REPORT_SCHEMA = "ferlctl.report"
 
-#: 2-D projection of the paper's figures per ground truth: (label x, label y, column x, column y)
-PROJECTIONS = {
-    "table": ("EE y (m)", "EE z (m)", "{ee}.y", "{ee}.z"),
-    "coffee": ("EE x-axis, x component", "EE x-axis, z component", "{ee}.r00", "{ee}.r20"),
-}
-DEFAULT_PROJECTION = ("EE x (m)", "EE y (m)", "{ee}.x", "{ee}.y")
+#: 2-D projection of the paper's figures per ground truth: EE position axes, or EE rotation-matrix entries
+PROJECTIONS = {"table": ("y", "z"), "coffee": ("r00", "r20")}
+DEFAULT_PROJECTION = ("x", "y")
+#: the coffee plane: the EE x-axis (the cup's axis) projected onto the world xz plane
+ROTATION_LABELS = {"r00": "EE x-axis, x component", "r20": "EE x-axis, z component"}
 
 
 @dataclass
@@ -43,13 +42,37 @@ class FeatureResult:
     scores: dict[str, Any]
     values: np.ndarray
 
+    @property
+    def traces(self) -> int:
+        """Number of training traces (the report's grouping key)."""
+        return len(self.feature.document["traces"]["ids"])
 
-def projection(gt: str, layout: StateLayout) -> tuple[str, str, np.ndarray]:
-    """Axis labels and column indices of the figure's 2-D projection for a ground truth."""
-    label_x, label_y, col_x, col_y = PROJECTIONS.get(gt, DEFAULT_PROJECTION)
+
+@dataclass(frozen=True)
+class Projection:
+    """The figure's 2-D plane: axis labels, test-set column indices, and the EE axes if it is a position plane."""
+
+    labels: tuple[str, str]
+    columns: np.ndarray
+    position_axes: tuple[str, str] | None
+
+
+def projection(gt: str, layout: StateLayout) -> Projection:
+    """The paper's 2-D projection for a ground truth: xy, yz for table, the EE x-axis on xz for coffee."""
+    axes = PROJECTIONS.get(gt, DEFAULT_PROJECTION)
+    positional = all(a in "xyz" for a in axes)
     ee = layout.ee_frame
-    columns = [col_x.format(ee=ee), col_y.format(ee=ee)]
-    return label_x, label_y, np.array([layout.columns.index(c) for c in columns])
+    index = np.array([layout.columns.index(f"{ee}.{a}") for a in axes])
+    labels = tuple(f"EE {a} (m)" if positional else ROTATION_LABELS[a] for a in axes)
+    return Projection((labels[0], labels[1]), index, (axes[0], axes[1]) if positional else None)
+
+
+def by_traces(results: list[FeatureResult]) -> dict[int, list[FeatureResult]]:
+    """Results grouped by number of training traces, in increasing order."""
+    groups: dict[int, list[FeatureResult]] = {}
+    for result in sorted(results, key=lambda r: r.traces):
+        groups.setdefault(result.traces, []).append(result)
+    return groups
 
 
 def evaluate_features(
@@ -71,9 +94,6 @@ def evaluate_features(
         with torch.no_grad():
             values = feature.module(x.to(torch.float32)).double().numpy()
         results.append(FeatureResult(feature, scores, values))
-    groups: dict[int, list[FeatureResult]] = {}
-    for result in results:
-        groups.setdefault(len(result.feature.document["traces"]["ids"]), []).append(result)
     summary = {
         str(n): {
             subset: {
@@ -82,7 +102,7 @@ def evaluate_features(
             }
             for subset in ("all", "above_table")
         }
-        for n, members in sorted(groups.items())
+        for n, members in by_traces(results).items()
     }
     return results, truth.numpy(), summary
 
@@ -93,7 +113,7 @@ def feature_summary(result: FeatureResult) -> dict[str, Any]:
     return {
         "path": str(result.feature.path),
         "seed": doc["training"]["seed"],
-        "traces": len(doc["traces"]["ids"]),
+        "traces": result.traces,
         "subspace": "+".join(doc["subspace"]["groups"]),
         "subspace_mode": doc["subspace"]["mode"],
         "metrics": result.scores,
@@ -142,15 +162,13 @@ def evaluate(
     progress: Progress = SILENT,
 ) -> Report:
     """Score FEATURE_DIRs and ensembles against a ground truth on a test set, with the paper's figures."""
-    from ferlctl.evaluate.report import build_figures, render
+    from ferlctl.evaluate.report import build_page
 
     resolve(gt)
     tests = read_states(testset_path, "test set")
     features = load_features(feature_paths, clip=clip)
     progress.start("evaluating", 1)
     results, truth, groups = evaluate_features(features, gt, tests, clip=clip)
-    figures = build_figures(results, truth, tests, gt, groups)
-    progress.advance(1)
     z = tests.column(f"{tests.layout.ee_frame}.z")
     document = {
         "schema": REPORT_SCHEMA,
@@ -162,7 +180,9 @@ def evaluate(
         "groups": groups,
         "provenance": provenance("evaluate", [testset_path, *feature_paths], parameters),
     }
-    return Report(document, render(document, figures))
+    page = build_page(results, truth, tests, document)
+    progress.advance(1)
+    return Report(document, page)
 
 
 def write_report(output: Path, report: Report) -> None:
