@@ -50,6 +50,11 @@ def testset(
     )
 
 
+def _compact(summary: dict[str, float]) -> str:
+    """Mean and standard error without spaces, so the table fits 80 columns."""
+    return f"{summary['mean']:.4f}±{summary['sem']:.4f}"
+
+
 def evaluate(
     feature_dirs: Annotated[
         list[Path],
@@ -67,8 +72,8 @@ def evaluate(
 ) -> None:
     """MSE and MSE_norm of learned features against a ground truth, with the paper's figures."""
     from ferlctl.cli import display
+    from ferlctl.evaluate.scoring import constant_warnings, write_report
     from ferlctl.evaluate.scoring import evaluate as run_evaluate
-    from ferlctl.evaluate.scoring import write_report
     from ferlctl.runtime import set_threads
 
     set_threads(1)
@@ -76,21 +81,27 @@ def evaluate(
         report = run_evaluate(feature_dirs, gt, testset, clip=clip, parameters={"gt": gt, "clip": clip}, progress=bar)
     write_report(output, report)
     doc = report.document
+    above = doc["testset"]["above_table"] < doc["testset"]["states"]  # else the above-table column repeats MSE_norm
+    columns = ("traces", "n", "MSE", "MSE_norm", "const 0", "const mean", *(("above",) if above else ()))
     display.table(
         f"{gt}: {len(doc['features'])} feature(s) on {doc['testset']['states']} test states "
-        f"(clip {'on' if clip else 'off'})",
-        ("traces", "features", "MSE", "MSE_norm", "MSE const 0", "MSE_norm above table"),
+        f"(clip {'on' if clip else 'off'}); n members, mean±SE; const: MSE of predicting 0 or the mean"
+        + ("; above: MSE_norm with the EE above the table" if above else ""),
+        columns,
         (
             (
                 n,
                 str(g["all"]["mse"]["n"]),
-                f"{g['all']['mse']['mean']:.4f} +- {g['all']['mse']['sem']:.4f}",
-                f"{g['all']['mse_norm']['mean']:.4f} +- {g['all']['mse_norm']['sem']:.4f}",
+                _compact(g["all"]["mse"]),
+                _compact(g["all"]["mse_norm"]),
                 f"{g['all']['mse_zero']['mean']:.4f}",
-                f"{g['above_table']['mse_norm']['mean']:.4f}",
+                f"{g['all']['mse_mean']['mean']:.4f}",
+                *((f"{g['above_table']['mse_norm']['mean']:.4f}",) if above else ()),
             )
             for n, g in doc["groups"].items()
         ),
-        right=("traces", "features", "MSE", "MSE_norm", "MSE const 0", "MSE_norm above table"),
+        right=columns,
     )
+    for sentence in constant_warnings(doc):
+        display.warning(sentence)
     display.out.print(f"report: {output / 'report.html'}")

@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ferlctl.evaluate.metrics import best_constant
-from ferlctl.evaluate.scoring import by_traces, projection, training_traces
+from ferlctl.evaluate.metrics import best_constant, loses_to_constant, mean_se
+from ferlctl.evaluate.scoring import by_traces, constant_warnings, projection, training_traces
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -179,7 +179,7 @@ def members_figure(scene: MapScene, groups: dict[int, list[FeatureResult]]) -> s
         for ax, result in zip(line, members, strict=False):
             image = scene.draw(ax, result.values, labels=False)
             m = result.scores["all"]
-            loses = m["mse"] > best_constant(m["mse_zero"], m["mse_mean"])[1]
+            loses = loses_to_constant(m)
             mark = " (median)" if result is median else ""
             ax.set_title(
                 f"{n} traces, seed {_seed(result)}{mark}\nMSE {m['mse']:.4f}" + (" > constant" if loses else ""),
@@ -220,7 +220,7 @@ def curve_figure(summary: dict[str, Any], results: list[FeatureResult], above_di
     ax.set_xlabel("number of training traces N")
     ax.set_ylabel("MSE_norm")
     ax.set_xticks(counts)
-    ax.set_ylim(bottom=0)
+    ax.set_yscale("log")
     ax.legend(fontsize=9)
     return _png(figure)
 
@@ -281,48 +281,15 @@ def _number(value: float) -> str:
     return f"{value:.4f}"
 
 
-def _mean_se(aggregate: dict[str, float]) -> str:
-    return f"{aggregate['mean']:.4f} ± {aggregate['sem']:.4f}"
-
-
-def _loses(metrics: dict[str, float]) -> bool:
-    """Whether a feature's MSE on a subset is above the better constant predictor's."""
-    return metrics["mse"] > best_constant(metrics["mse_zero"], metrics["mse_mean"])[1]
-
-
 def _seed(result: FeatureResult) -> int:
     return int(result.feature.document["training"]["seed"])
 
 
-def constant_warnings(summary: dict[str, Any], groups: dict[int, list[FeatureResult]]) -> list[str]:
-    """One plain sentence per trace count where the learned feature, or some of its members, lose to a constant."""
-    sentences = []
-    for n, members in groups.items():
-        g = summary[str(n)]["all"]
-        name, bar = best_constant(g["mse_zero"]["mean"], g["mse_mean"]["mean"])
-        losers = [r for r in members if _loses(r.scores["all"])]
-        worst = max(members, key=lambda r: r.scores["all"]["mse"])
-        worst_text = f"worst: seed {_seed(worst)}, MSE {_number(worst.scores['all']['mse'])}"
-        if g["mse"]["mean"] > bar:
-            sentences.append(
-                f"{n} traces: the learned feature is worse than a constant. Mean MSE {_mean_se(g['mse'])} against "
-                f"{_number(bar)} for {name}; {len(losers)} of {len(members)} members are worse ({worst_text}). "
-                f"Its MSE_norm ({_number(g['mse_norm']['mean'])}) looks good only because untrained networks are "
-                "worse still."
-            )
-        elif losers:
-            sentences.append(
-                f"{n} traces: the mean MSE {_number(g['mse']['mean'])} beats {name} ({_number(bar)}), but "
-                f"{len(losers)} of {len(members)} members do not ({worst_text})."
-            )
-    return sentences
-
-
-def _table(head: list[str], rows: list[list[str]], css: str = "") -> str:
-    """An HTML table; cells are trusted HTML (callers escape)."""
-    header = "".join(f"<th>{h}</th>" for h in head)
+def _table(head: list[str] | None, rows: list[list[str]], css: str) -> str:
+    """An HTML table (no header row for key/value facts); cells are trusted HTML (callers escape)."""
+    header = "<tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>" if head else ""
     body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f'<div class="scroll"><table class="{css}"><tr>{header}</tr>{body}</table></div>'
+    return f'<div class="scroll"><table class="{css}">{header}{body}</table></div>'
 
 
 def _verdict(mse: float, mse_zero: float, mse_mean: float) -> str:
@@ -341,9 +308,9 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
     rows = []
     for n, members in groups.items():
         g = summary[str(n)]["all"]
-        row = [str(n), str(len(members)), _mean_se(g["mse"]), _mean_se(g["mse_norm"])]
-        row += [_mean_se(summary[str(n)]["above_table"]["mse_norm"])] if above_distinct else []
-        losers = sum(_loses(r.scores["all"]) for r in members)
+        row = [str(n), str(len(members)), mean_se(g["mse"]), mean_se(g["mse_norm"])]
+        row += [mean_se(summary[str(n)]["above_table"]["mse_norm"])] if above_distinct else []
+        losers = sum(loses_to_constant(r.scores["all"]) for r in members)
         row += [
             _number(g["mse_zero"]["mean"]),
             _number(g["mse_mean"]["mean"]),
@@ -422,8 +389,10 @@ def provenance_tables(report: dict[str, Any], testset: States, results: list[Fea
         sources = "<br>".join(f"{_code(i['path'])} {_hash(i['sha256'])}" for i in p.get("inputs", []))
         training_rows.append(
             [
-                "<br>".join(_code(str(r.feature.path)) for r in members),
-                ", ".join(str(r.feature.document["traces"]["ids"]) for r in members),
+                "<br>".join(
+                    f"{_code(str(r.feature.path))}: {', '.join(map(str, r.feature.document['traces']['ids']))}"
+                    for r in members
+                ),
                 sources or "unrecorded",
                 _parameters(p.get("parameters", {})),
                 html.escape(str(p.get("ferlctl_version", "?"))),
@@ -431,13 +400,13 @@ def provenance_tables(report: dict[str, Any], testset: States, results: list[Fea
         )
     return (
         "<h3>This evaluation</h3>"
-        + _table(["", ""], facts, "facts")
+        + _table(None, facts, "facts")
         + "<h3>Inputs</h3>"
         + _table(["path", "sha256"], inputs, "facts")
         + "<h3>Test set</h3>"
-        + _table(["", ""], test_facts, "facts")
+        + _table(None, test_facts, "facts")
         + "<h3>Training of the features</h3>"
-        + _table(["features", "trace ids", "trained on (sha256)", "parameters", "ferlctl"], training_rows, "facts")
+        + _table(["features: trace ids", "trained on (sha256)", "parameters", "ferlctl"], training_rows, "facts")
     )
 
 
@@ -476,9 +445,10 @@ def _paper_comparison(page: Page) -> str:
         f"{page.view3d['total']} states is drawn so the view can rotate, with ground truth as a colouring to "
         "compare against and low values faint so that high values are not hidden.",
         f"<b>MSE_norm vs N (paper Fig. 5).</b> Same measure: mean and standard error of MSE_norm across seeds (orange) "
-        f"against random (gray, 1 by definition). Seeds: {seeds}, where the paper uses 10. Added: each member as a "
-        "dot, and the best constant predictor on the same normalisation, since a low MSE_norm does not imply a "
-        "useful feature.",
+        f"against random (gray, 1 by definition). Seeds: {seeds}, where the paper uses 10. Differences: a log "
+        "MSE_norm axis (the paper's is linear), so that good features and the constant predictor, all squeezed "
+        "against 0 on a linear axis, can be told apart; each member as a dot; and the best constant predictor on "
+        "the same normalisation, since a low MSE_norm does not imply a useful feature.",
     ]
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
 
@@ -508,7 +478,7 @@ def render(page: Page) -> str:
         if page.above_distinct
         else "all with the end effector above the table, so no separate above-table scores"
     )
-    warnings = constant_warnings(report["groups"], page.groups)
+    warnings = constant_warnings(report)
     warning_block = (
         '<div class="warning" id="constant-warning"><b>Loses to a constant predictor.</b><ul>'
         + "".join(f"<li>{html.escape(w)}</li>" for w in warnings)

@@ -15,7 +15,7 @@ import torch
 
 from ferlctl.artefacts import atomic_directory, provenance
 from ferlctl.errors import EvaluationError
-from ferlctl.evaluate.metrics import aggregate, score_feature
+from ferlctl.evaluate.metrics import aggregate, best_constant, loses_to_constant, mean_se, score_feature
 from ferlctl.features.store import LoadedFeature, load_features
 from ferlctl.groundtruth import evaluate_gt, resolve
 from ferlctl.kinematics.states import States, read_states
@@ -118,6 +118,30 @@ def feature_summary(result: FeatureResult) -> dict[str, Any]:
         "subspace_mode": doc["subspace"]["mode"],
         "metrics": result.scores,
     }
+
+
+def constant_warnings(document: dict[str, Any]) -> list[str]:
+    """One plain sentence per trace count where the learned feature, or some members, lose to a constant predictor."""
+    sentences = []
+    for n, group in document["groups"].items():
+        g = group["all"]
+        name, bar = best_constant(g["mse_zero"]["mean"], g["mse_mean"]["mean"])
+        members = [f for f in document["features"] if str(f["traces"]) == n]
+        losers = sum(loses_to_constant(f["metrics"]["all"]) for f in members)
+        worse = f"{losers} of {len(members)} {'member is' if losers == 1 else 'members are'} worse"
+        worst = max(members, key=lambda f: f["metrics"]["all"]["mse"])
+        worst_text = f"worst: seed {worst['seed']}, MSE {worst['metrics']['all']['mse']:.4f}"
+        if g["mse"]["mean"] > bar:
+            sentences.append(
+                f"{n} traces: the learned feature is worse than a constant. Mean MSE {mean_se(g['mse'])} against "
+                f"{bar:.4f} for {name}; {worse} ({worst_text}). Its MSE_norm "
+                f"({g['mse_norm']['mean']:.4f}) looks good only because untrained networks are worse still."
+            )
+        elif losers:
+            sentences.append(
+                f"{n} traces: the mean MSE {g['mse']['mean']:.4f} beats {name} ({bar:.4f}), but {worse} ({worst_text})."
+            )
+    return sentences
 
 
 def training_traces(feature: LoadedFeature) -> list[np.ndarray] | None:

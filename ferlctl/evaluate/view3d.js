@@ -37,7 +37,7 @@
     var cy = Math.cos(view.yaw), sy = Math.sin(view.yaw), cp = Math.cos(view.pitch), sp = Math.sin(view.pitch);
     var right = cy * x - sy * y, into = sy * x + cy * y;
     var up = cp * z + sp * into, depth = cp * into - sp * z;
-    var scale = view.zoom * 0.42 * Math.min(canvas.width, canvas.height) / radius;
+    var scale = view.zoom * 0.5 * Math.min(canvas.width, canvas.height) / radius;
     return [canvas.width / 2 + scale * right, canvas.height / 2 - scale * up, depth];
   }
 

@@ -256,9 +256,7 @@ def train_ensemble(
         torch.set_flush_denormal(False)
 
 
-def _train(
-    x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Progress
-) -> list[TrainedMember]:
+def _train(x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Progress) -> list[TrainedMember]:
     states = torch.as_tensor(x, dtype=torch.float32)
     arch = Architecture(states.shape[1], config.layers, config.units)
     stack = _Stack(arch, [m.seed for m in members])

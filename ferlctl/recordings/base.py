@@ -94,5 +94,3 @@ def register_schema(typestore: Typestore, name: str, encoding: str, text: str) -
         return
     if encoding in {"ros2msg", "ros1msg"}:
         typestore.register(get_types_from_msg(text, name))
-
-
