@@ -426,6 +426,7 @@ class Page:
     above_distinct: bool
     figures: dict[str, str]
     view3d: dict[str, Any]
+    plane: Projection
 
 
 def _paper_comparison(page: Page) -> str:
@@ -491,6 +492,15 @@ def render(page: Page) -> str:
         f"median of {len(page.groups[n])})"
         for n, r in page.medians.items()
     )
+    if page.plane.position_axes:
+        landmarks = "Crosses: the scene objects; dashed line: the table (z = 0) where the plane shows z."
+        orientation = ""
+    else:
+        landmarks = "Arrow: the cup upright, as in the paper."
+        orientation = (
+            " This feature depends on the EE orientation, not its position, so colours mix here: the 2-D "
+            "projection above is the informative view."
+        )
     view = json.dumps(page.view3d, separators=(",", ":")).replace("</", "<\\/")
     script = resources.files("ferlctl.evaluate").joinpath("view3d.js").read_text()
     return f"""<!DOCTYPE html>
@@ -540,8 +550,7 @@ flatters features that are mostly zero.</p>
 <p class="note">Figures show, for each number of traces, the member with the median MSE (not the best one): {shown}.</p>
 <figure id="projection">{_img(page.figures["projection"], "ground truth and median members on the 2-D projection")}
 <figcaption>Ground truth and the median member of each trace count, averaged per cell of a {GRID}&times;{GRID} grid
-over the test states. Grey cells: no test state falls there (outside the arm's reach). White crosses: scene objects.
-</figcaption></figure>
+over the test states. Grey cells: no test state falls there. {landmarks}</figcaption></figure>
 <figure id="members">{_img(page.figures["members"], "every member on the 2-D projection")}
 <figcaption>Every member, same plane and scale; red titles: a constant predictor has a lower MSE.</figcaption></figure>
 
@@ -557,7 +566,7 @@ over the test states. Grey cells: no test state falls there (outside the arm's r
 <canvas id="view3d" aria-label="rotatable 3-D view of the test states"></canvas>
 <p class="note">Drag to rotate, scroll to zoom. End-effector positions of {len(page.view3d["points"])} of
 {page.view3d["total"]} test states; low values are drawn small and faint. Red: the member's training traces (dot at
-the start). Grey plane: the table (z = 0).</p>
+the start). Grey plane: the table (z = 0).{orientation}</p>
 
 <h2>MSE_norm vs number of traces, and training</h2>
 <div class="row">
@@ -610,4 +619,4 @@ def build_page(results: list[FeatureResult], truth: np.ndarray, testset: States,
     if len(groups) > 1:
         figures["curve"] = curve_figure(report["groups"], results, above_distinct)
     view = view3d_data(gt, truth, testset, medians)
-    return render(Page(report, testset, results, groups, medians, above_distinct, figures, view))
+    return render(Page(report, testset, results, groups, medians, above_distinct, figures, view, scene.plane))

@@ -128,7 +128,7 @@ def constant_warnings(document: dict[str, Any]) -> list[str]:
         name, bar = best_constant(g["mse_zero"]["mean"], g["mse_mean"]["mean"])
         members = [f for f in document["features"] if str(f["traces"]) == n]
         losers = sum(loses_to_constant(f["metrics"]["all"]) for f in members)
-        worse = f"{losers} of {len(members)} {'member is' if losers == 1 else 'members are'} worse"
+        worse = f"{losers} of {len(members)} members {'is' if losers == 1 else 'are'} worse"
         worst = max(members, key=lambda f: f["metrics"]["all"]["mse"])
         worst_text = f"worst: seed {worst['seed']}, MSE {worst['metrics']['all']['mse']:.4f}"
         if g["mse"]["mean"] > bar:

@@ -9,11 +9,11 @@
   var select = document.getElementById("view3d-colour");
   var slider = document.getElementById("view3d-threshold");
   var sliderValue = document.getElementById("view3d-threshold-value");
-  var RESET = { yaw: -0.7, pitch: 0.45, zoom: 1 };
+  var RESET = { yaw: -0.7, pitch: 0.45, zoom: 1.2 };
   var VIEWS = {
-    top: { yaw: 0, pitch: Math.PI / 2 - 0.001, zoom: 1 },
-    front: { yaw: 0, pitch: 0, zoom: 1 },
-    side: { yaw: -Math.PI / 2, pitch: 0, zoom: 1 },
+    top: { yaw: 0, pitch: Math.PI / 2 - 0.001, zoom: 1.2 },
+    front: { yaw: 0, pitch: 0, zoom: 1.2 },
+    side: { yaw: -Math.PI / 2, pitch: 0, zoom: 1.2 },
     reset: RESET,
   };
   var view = { yaw: RESET.yaw, pitch: RESET.pitch, zoom: RESET.zoom };
