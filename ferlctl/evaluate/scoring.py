@@ -134,8 +134,13 @@ def constant_warnings(document: dict[str, Any]) -> list[str]:
         if g["mse"]["mean"] > bar:
             sentences.append(
                 f"{n} traces: the learned feature is worse than a constant. Mean MSE {mean_se(g['mse'])} against "
-                f"{bar:.4f} for {name}; {worse} ({worst_text}). Its MSE_norm "
-                f"({g['mse_norm']['mean']:.4f}) looks good only because untrained networks are worse still."
+                f"{bar:.4f} for {name}; {worse} ({worst_text})."
+                + (
+                    f" Its MSE_norm ({g['mse_norm']['mean']:.4f}) is below 1 only because untrained networks are "
+                    "worse still."
+                    if g["mse_norm"]["mean"] < 1
+                    else ""
+                )
             )
         elif losers:
             sentences.append(

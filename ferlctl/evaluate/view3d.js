@@ -86,6 +86,8 @@
     ];
     var mid = project(centre);
     edges.forEach(function (e) {
+      var from = project(e.at(lo[e.a])), to = project(e.at(hi[e.a]));
+      if (Math.hypot(to[0] - from[0], to[1] - from[1]) < 40 * dpr) return;  // seen end-on: no room for ticks
       line(e.at(lo[e.a]), e.at(hi[e.a]), "#444", 1.5 * dpr);
       ticks(e.a).forEach(function (t) {
         var s = project(e.at(t));
