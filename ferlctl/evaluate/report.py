@@ -41,6 +41,7 @@ Extent = tuple[float, float, float, float]
 
 
 def _png(figure: Figure) -> str:
+    """The figure as base64 PNG, closed afterwards."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
     import matplotlib.pyplot as plt
@@ -81,6 +82,21 @@ def _grid_mean(points: np.ndarray, values: np.ndarray, extent: Extent) -> np.nda
         return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
 
 
+def _label(ax: Axes, text: str, xy: tuple[float, float], offset: tuple[int, int] = (6, 6)) -> None:
+    """A landmark's name, white on a dark box so it reads on any colour of the map."""
+    ax.annotate(
+        text,
+        xy,
+        xytext=offset,
+        textcoords="offset points",
+        va="bottom" if offset[1] > 0 else "top",
+        color="white",
+        fontsize=10,
+        fontweight="bold",
+        bbox={"boxstyle": "round,pad=0.15", "facecolor": "black", "alpha": 0.55, "linewidth": 0},
+    )
+
+
 @dataclass
 class MapScene:
     """What every projection panel shares: the plane, the test states on it, its extent and the landmarks."""
@@ -118,33 +134,25 @@ class MapScene:
         if axes is None:  # the coffee plane: the paper's arrow for the cup upright
             ax.annotate("", xy=(0, 0.9), xytext=(0, 0), arrowprops={"arrowstyle": "-|>", "color": "white", "lw": 2})
             if labels:
-                ax.text(0.05, 0.55, "cup upright", color="white", fontsize=9)
+                _label(ax, "cup upright", (0, 0.5))
         else:
             if "z" in axes:
-                along = axes.index("z")
-                (ax.axhline if along == 1 else ax.axvline)(0, color="white", linestyle="--", linewidth=1)
+                vertical = axes.index("z") == 1
+                (ax.axhline if vertical else ax.axvline)(0, color="white", linestyle="--", linewidth=1)
                 if labels:
-                    ax.text(x0 + 0.02, 0.02, "table (z = 0)", color="white", fontsize=8, va="bottom")
+                    _label(ax, "table (z = 0)", (x0, 0) if vertical else (0, y0), (4, -8))
             for name, xyz in self.objects.items():
                 u, v = (xyz["xyz".index(a)] for a in axes)
                 ax.plot(u, v, marker="X", markersize=11, color="white", markeredgecolor="crimson", markeredgewidth=1.5)
                 if labels:
-                    ax.annotate(
-                        name,
-                        (u, v),
-                        xytext=(6, 6),
-                        textcoords="offset points",
-                        color="white",
-                        fontsize=10,
-                        fontweight="bold",
-                        bbox={"boxstyle": "round,pad=0.15", "facecolor": "black", "alpha": 0.55, "linewidth": 0},
-                    )
+                    _label(ax, name, (u, v))
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         return image
 
 
 def _colourbar(figure: Figure, image: AxesImage, axes: Any) -> None:
+    """The one colour scale every map of a figure shares."""
     figure.colorbar(image, ax=axes, shrink=0.9, label="feature value, mean per cell (grey: no test state)")
 
 
@@ -193,7 +201,7 @@ def members_figure(scene: MapScene, groups: dict[int, list[FeatureResult]]) -> s
     return _png(figure)
 
 
-def curve_figure(summary: dict[str, Any], results: list[FeatureResult], above_distinct: bool) -> str:
+def curve_figure(summary: dict[str, Any], groups: dict[int, list[FeatureResult]], above_distinct: bool) -> str:
     """The paper's MSE_norm vs traces (mean and standard error, orange; untrained networks, gray) with the
     members as dots and the best constant predictor on the same normalisation."""
     import matplotlib.pyplot as plt
@@ -207,7 +215,6 @@ def curve_figure(summary: dict[str, Any], results: list[FeatureResult], above_di
         means = [summary[str(n)][subset]["mse_norm"]["mean"] for n in counts]
         sems = [summary[str(n)][subset]["mse_norm"]["sem"] for n in counts]
         ax.errorbar(counts, means, yerr=sems, fmt=style, color=LEARNED, capsize=4, label=label)
-    groups = by_traces(results)
     for n, members in groups.items():
         norms = [r.scores["all"]["mse_norm"] for r in members]
         ax.scatter([n] * len(norms), norms, color=LEARNED, alpha=0.35, s=14, zorder=1)
@@ -278,10 +285,12 @@ def view3d_data(gt: str, truth: np.ndarray, testset: States, medians: dict[int, 
 
 
 def _number(value: float) -> str:
+    """A score as the tables print it."""
     return f"{value:.4f}"
 
 
 def _seed(result: FeatureResult) -> int:
+    """The member's training seed."""
     return int(result.feature.document["training"]["seed"])
 
 
@@ -321,15 +330,17 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
     return _table(head, rows, "numbers")
 
 
-def features_table(results: list[FeatureResult], medians: dict[int, FeatureResult], above_distinct: bool) -> str:
+def features_table(
+    groups: dict[int, list[FeatureResult]], medians: dict[int, FeatureResult], above_distinct: bool
+) -> str:
     """Every member: its scores and how it compares with the constant predictors."""
     head = ["feature", "seed", "traces", "subspace", "MSE", "MSE_norm"]
     head += ["MSE_norm, EE above table"] if above_distinct else []
     head += ["vs constant"]
     shown = {id(r) for r in medians.values()}
     rows = []
-    for r in by_traces(results).values():
-        for result in r:
+    for members in groups.values():
+        for result in members:
             m, doc = result.scores["all"], result.feature.document
             mark = ' <span class="tag">median, shown in the figures</span>' if id(result) in shown else ""
             row = [
@@ -347,14 +358,17 @@ def features_table(results: list[FeatureResult], medians: dict[int, FeatureResul
 
 
 def _code(value: Any) -> str:
+    """A path or value in <code>, JSON-spelled unless a string."""
     return f"<code>{html.escape(value if isinstance(value, str) else json.dumps(value))}</code>"
 
 
 def _hash(sha256: str) -> str:
+    """A full SHA-256 in small monospace."""
     return f'<code class="hash">{html.escape(sha256)}</code>'
 
 
 def _parameters(parameters: dict[str, Any]) -> str:
+    """Recorded parameters as name=value, sorted, unset ones left out."""
     return ", ".join(f"{html.escape(k)}={_code(v)}" for k, v in sorted(parameters.items()) if v is not None)
 
 
@@ -411,6 +425,7 @@ def provenance_tables(report: dict[str, Any], testset: States, results: list[Fea
 
 
 def _img(data: str, alt: str) -> str:
+    """An embedded PNG."""
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
@@ -455,6 +470,7 @@ def _paper_comparison(page: Page) -> str:
 
 
 def _curve_section(page: Page) -> str:
+    """The MSE_norm-vs-N figure, or why there is none."""
     if "curve" in page.figures:
         return (
             f"<figure>{_img(page.figures['curve'], 'MSE_norm vs number of traces')}<figcaption>MSE_norm vs number "
@@ -550,7 +566,8 @@ flatters features that are mostly zero.</p>
 <p class="note">Figures show, for each number of traces, the member with the median MSE (not the best one): {shown}.</p>
 <figure id="projection">{_img(page.figures["projection"], "ground truth and median members on the 2-D projection")}
 <figcaption>Ground truth and the median member of each trace count, averaged per cell of a {GRID}&times;{GRID} grid
-over the test states. Grey cells: no test state falls there. {landmarks}</figcaption></figure>
+over the test states. Grey cells: no test state falls there. Values outside [0, 1] (the table ground truth
+below z = 0, unclipped learned values) take the end colours. {landmarks}</figcaption></figure>
 <figure id="members">{_img(page.figures["members"], "every member on the 2-D projection")}
 <figcaption>Every member, same plane and scale; red titles: a constant predictor has a lower MSE.</figcaption></figure>
 
@@ -576,7 +593,7 @@ band from the lowest to the highest.</figcaption></figure>
 </div>
 
 <h2>Every feature</h2>
-{features_table(page.results, page.medians, page.above_distinct)}
+{features_table(page.groups, page.medians, page.above_distinct)}
 
 <h2>Compared with the paper's figures</h2>
 {_paper_comparison(page)}
@@ -617,6 +634,6 @@ def build_page(results: list[FeatureResult], truth: np.ndarray, testset: States,
         "loss": loss_figure(groups),
     }
     if len(groups) > 1:
-        figures["curve"] = curve_figure(report["groups"], results, above_distinct)
+        figures["curve"] = curve_figure(report["groups"], groups, above_distinct)
     view = view3d_data(gt, truth, testset, medians)
     return render(Page(report, testset, results, groups, medians, above_distinct, figures, view, scene.plane))
