@@ -228,7 +228,7 @@ def curve_figure(summary: dict[str, Any], groups: dict[int, list[FeatureResult]]
     ax.set_ylabel("MSE_norm")
     ax.set_xticks(counts)
     ax.set_yscale("log")
-    ax.legend(fontsize=9)
+    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)  # below: clear of the data
     return _png(figure)
 
 
