@@ -28,7 +28,12 @@ def make(*args: str, check: bool = True, timeout: float = 300, extra_env: dict[s
     e.update(extra_env or {})
     p = subprocess.run(
         ["make", "--no-print-directory", *args, *tools()],
-        cwd=REPO, env=e, capture_output=True, text=True, check=False, timeout=timeout,
+        cwd=REPO,
+        env=e,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=timeout,
     )
     if check and p.returncode:
         raise AssertionError(f"make {' '.join(args)} failed ({p.returncode}):\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}")

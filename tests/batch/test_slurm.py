@@ -17,8 +17,16 @@ import pytest
 from .helpers import DATA, REPO, env, ferl_commands, make
 
 pytestmark = [pytest.mark.slow, pytest.mark.slurm, pytest.mark.shared]
-PREPARED = ["traces.parquet", "states.parquet", "testset.parquet",
-            "ingest.params", "testset.params", "select.params", "learn.params", "report.params"]
+PREPARED = [
+    "traces.parquet",
+    "states.parquet",
+    "testset.parquet",
+    "ingest.params",
+    "testset.params",
+    "select.params",
+    "learn.params",
+    "report.params",
+]
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +38,14 @@ def slurm(tmp_path_factory):
     d = tmp_path_factory.mktemp("slurm")
     e = env() | {"SLURM_DIR": str(d), "SLURM_CTLD_PORT": "16917", "SLURM_SLURMD_PORT": "16918"}
     try:
-        up = subprocess.run(["bash", str(REPO / "scripts" / "slurm-up.sh")], env=e,
-                            capture_output=True, text=True, check=False, timeout=600)
+        up = subprocess.run(
+            ["bash", str(REPO / "scripts" / "slurm-up.sh")],
+            env=e,
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=600,
+        )
         if up.returncode:
             pytest.skip(f"Slurm could not be started: {up.stderr.strip()[-500:]}")
         yield d, {"SLURM_CONF": str(d / "slurm.conf")}
@@ -49,8 +63,17 @@ def numbers(runs: Path) -> tuple[dict[str, bytes], list]:
 @pytest.mark.skipif(not (DATA / "ros2" / "laptop").is_dir(), reason="needs ../shared/data/ferl")
 def test_srun_and_array_equal_local(slurm, tmp_path):
     sdir, senv = slurm
-    common = ["-f", "experiments/paper.mk", "STUDIES=laptop", "TRACES=2", "SEEDS=0-1", "EPOCHS=2",
-              "SUBSPACE=positions", "TESTSET_N=200", "THREADS=1"]
+    common = [
+        "-f",
+        "experiments/paper.mk",
+        "STUDIES=laptop",
+        "TRACES=2",
+        "SEEDS=0-1",
+        "EPOCHS=2",
+        "SUBSPACE=positions",
+        "TESTSET_N=200",
+        "THREADS=1",
+    ]
     local = tmp_path / "local"
     make(*common, f"RUNS={local}", "laptop")
     want = numbers(local)
@@ -70,15 +93,35 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
     prepared(srun_runs)
     t = time.monotonic()
     p = subprocess.run(
-        ["salloc", "-n2", "-c1", "--job-name=ferl-srun", "make", "--no-print-directory", "-j2", *common,
-         f"RUNS={srun_runs}", f"LAUNCH=srun -n1 -c1 --exclusive {logger}", "laptop",
-         f"FERLCTL={sys.executable} -m ferlctl", f"PYTHON={sys.executable}"],
-        cwd=REPO, env=env() | senv, capture_output=True, text=True, check=False, timeout=300,
+        [
+            "salloc",
+            "-n2",
+            "-c1",
+            "--job-name=ferl-srun",
+            "make",
+            "--no-print-directory",
+            "-j2",
+            *common,
+            f"RUNS={srun_runs}",
+            f"LAUNCH=srun -n1 -c1 --exclusive {logger}",
+            "laptop",
+            f"FERLCTL={sys.executable} -m ferlctl",
+            f"PYTHON={sys.executable}",
+        ],
+        cwd=REPO,
+        env=env() | senv,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
     )
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     srun_time = time.monotonic() - t
-    assert sorted(ferl_commands(p.stdout)) == ["evaluate laptop/report", "learn-feature traces-2/seed-0",
-                                               "learn-feature traces-2/seed-1"]
+    assert sorted(ferl_commands(p.stdout)) == [
+        "evaluate laptop/report",
+        "learn-feature traces-2/seed-0",
+        "learn-feature traces-2/seed-1",
+    ]
     assert numbers(srun_runs) == want
     lines = steps.read_text().split("\n")[:-1]
     jobs = {line.split(".")[0] for line in lines}
@@ -92,10 +135,27 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
     out = tmp_path / "sbatch"
     t = time.monotonic()
     sub = subprocess.run(
-        ["bash", "scripts/slurm-array.sh", "-f", "experiments/paper.mk", "-o", str(out), "--final", "laptop",
-         "--submit", *common[2:], f"RUNS={array_runs}",
-         f"FERLCTL={sys.executable} -m ferlctl", f"PYTHON={sys.executable}"],
-        cwd=REPO, env=env() | senv, capture_output=True, text=True, check=False, timeout=60,
+        [
+            "bash",
+            "scripts/slurm-array.sh",
+            "-f",
+            "experiments/paper.mk",
+            "-o",
+            str(out),
+            "--final",
+            "laptop",
+            "--submit",
+            *common[2:],
+            f"RUNS={array_runs}",
+            f"FERLCTL={sys.executable} -m ferlctl",
+            f"PYTHON={sys.executable}",
+        ],
+        cwd=REPO,
+        env=env() | senv,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
     )
     assert sub.returncode == 0, sub.stderr
     ids = dict(line.split() for line in (out / "jobs.txt").read_text().splitlines())
@@ -106,7 +166,8 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
         time.sleep(1)
     array_time = time.monotonic() - t
     assert (out / "targets.txt").read_text().split() == [
-        str(array_runs / "laptop" / "traces-2" / f"seed-{s}" / "feature.json") for s in (0, 1)]
+        str(array_runs / "laptop" / "traces-2" / f"seed-{s}" / "feature.json") for s in (0, 1)
+    ]
     assert numbers(array_runs) == want, (out / "logs").iterdir()
     tasks = (out / "tasks.log").read_text().splitlines()
     assert sorted(t.split()[0] for t in tasks) == [f"{ids['array']}_0", f"{ids['array']}_1"]

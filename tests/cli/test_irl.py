@@ -20,6 +20,7 @@ def demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp / "d.parquet"
 
 
+@pytest.mark.slow
 def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None:
     short = ("--scene", SCENE, "--iterations", "2")
     irl = run_cli("irl", demos, "--known", "table", *short, "-o", tmp_path / "irl")

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ferlctl.planning import Planner, read_pairs
 from ferlctl.reward import read_reward
@@ -15,6 +16,7 @@ from tests.conftest import ROOT, run_cli
 SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
 
 
+@pytest.mark.slow
 def test_push_traces_learn_expand_and_plan_better(shared: Path, tmp_path: Path) -> None:
     pushes = tmp_path / "pushes"
     assert run_cli("simulate", "corrections", "--task", "1", "--scene", SCENE, "-n", "1", "-o", pushes).code == 0

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
+import pytest
 import torch
 
 from ferlctl.features import load_feature
@@ -95,6 +96,7 @@ def test_same_command_same_weights(coffee_states: Path, tmp_path: Path) -> None:
     ).read_bytes()
 
 
+@pytest.mark.slow
 def test_quality_matches_the_authors_on_real_traces(coffee_states: Path) -> None:
     """Authors' code at 10 traces, 3 seeds: coffee 0.052 (laptop 0.006 checked in the bench)."""
     assert quality(coffee_states, "coffee", None, (0, 1, 2)) < 0.08

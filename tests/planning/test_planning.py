@@ -94,6 +94,7 @@ def test_every_one_of_100_pairs_beats_the_straight_line_and_holds_the_table(
     assert (plan.objective < plan.straight_objective)[straight_feasible].all()
 
 
+@pytest.mark.slow
 def test_restarts_reach_99_percent_of_a_long_many_restart_reference(model: RobotModel) -> None:
     reward = make_reward([make_term(f, w) for f, w in TASK])
     planner = Planner(reward, OBJECTS, model=model, dtype=torch.float64)
