@@ -39,6 +39,10 @@ class Command(TyperCommand):
             if isinstance(param, TyperArgument):
                 setattr(param, "display_type_rich", lambda ctx: None)  # noqa: B010 - shadow the method per instance
 
+    def get_short_help_str(self, limit: int = 45) -> str:
+        """The whole first sentence in command listings (click cuts it at 45 characters)."""
+        return super().get_short_help_str(limit=max(limit, 100))
+
     def collect_usage_pieces(self, ctx: typer.Context) -> list[str]:  # type: ignore[override]
         """``[OPTIONS]``, then each argument by its metavar; repeated ones end in ``...``."""
         pieces = [self.options_metavar] if self.options_metavar else []
