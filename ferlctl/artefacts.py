@@ -213,7 +213,7 @@ def _directory_kind(path: Path) -> str | None:
     if (path / "metadata.yaml").is_file():  # a rosbag2 recording ferlctl simulated
         text = (path / "metadata.yaml").read_text()
         return "ferlctl.recording" if "ferlctl_version" in text else None
-    for name in ("feature.json", "report.json", "corrections.json"):
+    for name in ("feature.json", "report.json", "corrections.json", "REWARD.json"):
         if (path / name).is_file():
             schema = json.loads((path / name).read_text()).get("schema")
             return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None

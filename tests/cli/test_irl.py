@@ -26,6 +26,9 @@ def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None
     irl = run_cli("irl", demos, "--known", "table", *short, "-o", tmp_path / "irl")
     assert irl.code == 0, irl.stderr
     assert (tmp_path / "irl" / "REWARD.json").is_file()
+    again = run_cli("irl", demos, "--known", "table", *short, "-o", tmp_path / "irl")
+    assert again.code == 0, again.stderr
+    assert "replaced the existing reward" in again.stderr
     weights = run_cli(
         "learn-reward", demos, "--feature", "table", "--feature", "laptop", *short, "-o", tmp_path / "w.json"
     )

@@ -105,3 +105,17 @@ def test_leftovers_of_killed_runs_are_cleared_and_umask_is_respected(chain: dict
     mask = os.umask(0)
     os.umask(mask)
     assert mode == 0o666 & ~mask
+
+
+def test_every_kind_of_artefact_can_be_rebuilt_in_place(chain: dict[str, Path], tmp_path: Path) -> None:
+    runs = [
+        ("ingest", chain["bag"], "-o", tmp_path / "t.parquet"),
+        ("reward", "init", "--term", "table=1", "-o", tmp_path / "r.json"),
+        ("simulate", "traces", "--gt", "table", "-n", "1", "--format", "ros1", "-o", tmp_path / "sim"),
+        ("evaluate", chain["ensemble"], "--gt", "table", "--testset", chain["states"], "-o", tmp_path / "report"),
+    ]
+    for args in runs:
+        for attempt in range(2):
+            result = run_cli(*args)
+            assert result.code == 0, (args, result.stderr)
+            assert ("replaced the existing" in result.stderr) == (attempt == 1), (args, result.stderr)
