@@ -107,6 +107,7 @@ def test_leftovers_of_killed_runs_are_cleared_and_umask_is_respected(chain: dict
     assert mode == 0o666 & ~mask
 
 
+@pytest.mark.slow
 def test_every_kind_of_artefact_can_be_rebuilt_in_place(chain: dict[str, Path], tmp_path: Path) -> None:
     runs = [
         ("ingest", chain["bag"], "-o", tmp_path / "t.parquet"),
