@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import signal
 import sys
+from collections.abc import Callable
 from typing import Annotated
 
 import typer
@@ -57,29 +58,34 @@ kinematics_app = typer.Typer(help="Check robot models against recorded frames.",
 simulate_app = typer.Typer(help="Simulated teachers for robot-free runs.", no_args_is_help=True)
 reward_app = typer.Typer(help="Rewards: weighted sums of features.", no_args_is_help=True)
 
-app.command("ingest", cls=Command)(ingest.ingest)
-app.command("states", cls=Command)(states.states)
-kinematics_app.command("check", cls=Command)(states.kinematics_check)
+#: Every command, in the order the help lists them: (group, name, function).
+COMMANDS: list[tuple[typer.Typer, str, Callable[..., None]]] = [
+    (app, "ingest", ingest.ingest),
+    (app, "states", states.states),
+    (kinematics_app, "check", states.kinematics_check),
+    (app, "select-subspace", features.select_subspace),
+    (app, "learn-feature", features.learn_feature),
+    (app, "show", features.show),
+    (app, "apply", features.apply),
+    (app, "testset", evaluate.testset),
+    (app, "evaluate", evaluate.evaluate),
+    (simulate_app, "traces", simulate.simulate_traces),
+    (simulate_app, "corrections", corrections.simulate_corrections),
+    (simulate_app, "demos", irl.simulate_demos),
+    (reward_app, "init", reward.reward_init),
+    (reward_app, "show", reward.reward_show),
+    (app, "pairs", reward.pairs),
+    (app, "plan", reward.plan),
+    (app, "correct", corrections.correct),
+    (app, "irl", irl.irl),
+    (app, "learn-reward", irl.learn_reward),
+    (app, "evaluate-reward", irl.evaluate_reward),
+]
+for group, name, function in COMMANDS:
+    group.command(name, cls=Command)(function)
 app.add_typer(kinematics_app, name="kinematics")
-app.command("select-subspace", cls=Command)(features.select_subspace)
-app.command("learn-feature", cls=Command)(features.learn_feature)
-app.command("show", cls=Command)(features.show)
-app.command("apply", cls=Command)(features.apply)
-app.command("testset", cls=Command)(evaluate.testset)
-app.command("evaluate", cls=Command)(evaluate.evaluate)
-simulate_app.command("traces", cls=Command)(simulate.simulate_traces)
-simulate_app.command("corrections", cls=Command)(corrections.simulate_corrections)
-simulate_app.command("demos", cls=Command)(irl.simulate_demos)
 app.add_typer(simulate_app, name="simulate")
-reward_app.command("init", cls=Command)(reward.reward_init)
-reward_app.command("show", cls=Command)(reward.reward_show)
 app.add_typer(reward_app, name="reward")
-app.command("pairs", cls=Command)(reward.pairs)
-app.command("plan", cls=Command)(reward.plan)
-app.command("correct", cls=Command)(corrections.correct)
-app.command("irl", cls=Command)(irl.irl)
-app.command("learn-reward", cls=Command)(irl.learn_reward)
-app.command("evaluate-reward", cls=Command)(irl.evaluate_reward)
 
 
 def _version(value: bool) -> None:
