@@ -33,10 +33,12 @@ class TimeBasis(StrEnum):
 
 
 class Kind(StrEnum):
-    """What a recording holds: feature traces (for learn-feature) or task demonstrations (for rewards)."""
+    """What a recording holds: feature traces (for learn-feature), task demonstrations (for rewards) or
+    physical corrections (pushes while a plan executes, for ``correct``)."""
 
     traces = "traces"
     demos = "demos"
+    corrections = "corrections"
 
 
 class Order(StrEnum):

@@ -1,4 +1,4 @@
-"""``ferlctl ingest``: recordings -> a traces Parquet."""
+"""``ferlctl ingest``: recordings -> a traces Parquet, or a correction recording -> a corrections Parquet."""
 
 from __future__ import annotations
 
@@ -7,11 +7,42 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, csv_list, parameters, parse_fields
-from ferlctl.recordings.options import IngestOptions
+from ferlctl.cli.options import (
+    ForceOption,
+    OutputFile,
+    SceneOption,
+    claim,
+    csv_list,
+    parameters,
+    parse_fields,
+    parse_floats,
+)
+from ferlctl.errors import UsageError
+from ferlctl.recordings.options import CorrectionOptions, IngestOptions
 from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
 
 _DEFAULTS = IngestOptions()
+_CORRECTIONS = CorrectionOptions()
+#: Options that shape traces and demos only, and those that shape corrections only.
+_TRACES_ONLY = ("joints", "fields", "units", "time", "segments", "trim", "order", "scene", "salvage")
+_CORRECTIONS_ONLY = ("plan_topic", "baseline", "epsilon")
+
+
+def _check_kind(kind: Kind, given: dict[str, object]) -> None:
+    """Refuse options that do not apply to the kind of recording being ingested."""
+    defaults = {
+        **vars(_DEFAULTS),
+        "joints": None,
+        "fields": None,
+        "plan_topic": None,
+        "baseline": None,
+        "epsilon": None,
+    }
+    foreign = _TRACES_ONLY if kind is Kind.corrections else _CORRECTIONS_ONLY
+    for name in foreign:
+        if given[name] != defaults[name]:
+            where = "traces and demos" if kind is Kind.corrections else "corrections"
+            raise UsageError(f"applies to {where}, not {kind}", parameter=name, value=given[name])
 
 
 def ingest(
@@ -60,7 +91,10 @@ def ingest(
     ] = _DEFAULTS.trim,
     kind: Annotated[
         Kind,
-        typer.Option(help="traces: feature traces for learn-feature; demos: task demonstrations for rewards."),
+        typer.Option(
+            help="traces: feature traces for learn-feature; demos: task demonstrations for rewards; corrections: "
+            "pushes while a plan executes, for correct (schemas/corrections.md)."
+        ),
     ] = _DEFAULTS.kind,
     order: Annotated[
         Order | None,
@@ -70,19 +104,54 @@ def ingest(
         ),
     ] = _DEFAULTS.order,
     scene: SceneOption = None,
+    plan_topic: Annotated[
+        str | None,
+        typer.Option(
+            metavar="TOPIC",
+            help=f"Corrections: JointTrajectory topic of the executed plans (default {_CORRECTIONS.plan_topic}).",
+        ),
+    ] = None,
+    baseline: Annotated[
+        str | None,
+        typer.Option(
+            metavar="N,...",
+            help="Corrections: sensed-torque bias per joint, N m (default: the session annotation's, else 0).",
+        ),
+    ] = None,
+    epsilon: Annotated[
+        str | None,
+        typer.Option(
+            metavar="N,...",
+            help="Corrections: push threshold on |effort - baseline| per joint, N m (default: the authors' "
+            + ",".join(f"{e:g}" for e in _CORRECTIONS.epsilon)
+            + ").",
+        ),
+    ] = None,
     salvage: Annotated[
         bool, typer.Option("--salvage", help="Read a damaged or truncated recording as far as it is intact.")
     ] = _DEFAULTS.salvage,
     force: ForceOption = False,
 ) -> None:
-    """Turn ROS1/ROS2 bags and MCAP files into a Parquet traces dataset."""
+    """Turn ROS1/ROS2 bags and MCAP files into a Parquet traces dataset (or a correction into pushes)."""
     recorded = parameters(locals(), exclude=("inputs", "force"))
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
     from ferlctl.recordings.dataset import ingest as run_ingest
     from ferlctl.scene import load_scene
 
+    _check_kind(kind, recorded)
     claim(output, "ferlctl.ingest", [*inputs, segments, scene], force=force)
+    if kind is Kind.corrections:
+        corrections = CorrectionOptions(
+            topic=topic,
+            plan_topic=plan_topic or _CORRECTIONS.plan_topic,
+            annotations=annotations or _CORRECTIONS.annotations,
+            baseline=parse_floats(baseline, "baseline"),
+            epsilon=parse_floats(epsilon, "epsilon") or _CORRECTIONS.epsilon,
+            fmt=fmt,
+        )
+        _ingest_corrections(inputs, output, corrections, recorded)
+        return
     options = IngestOptions(
         fmt=fmt,
         topic=topic,
@@ -126,3 +195,43 @@ def ingest(
     dataset = result.dataset
     order_text = f"; order: {dataset['order']} (from {dataset['order_source']})" if kind is Kind.traces else ""
     display.out.print(f"joints: {', '.join(dataset['joints'])}{order_text}; time: {time}")
+
+
+def _ingest_corrections(
+    inputs: list[Path], output: Path, options: CorrectionOptions, recorded: dict[str, object]
+) -> None:
+    """``ingest --kind corrections``: one correction recording -> the corrections Parquet."""
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.cli import display
+    from ferlctl.recordings.corrections import corrections_artefact
+
+    if len(inputs) != 1 or (inputs[0].is_dir() and not (inputs[0] / "metadata.yaml").is_file()):
+        msg = f"{', '.join(map(str, inputs))}: ingest one correction recording at a time, not a folder or a list"
+        raise UsageError(msg)
+    artefact = corrections_artefact(inputs[0], options)
+    meta = {
+        "corrections": artefact.facts,
+        "plans": artefact.plans,
+        "provenance": provenance("ingest", artefact.inputs, recorded),
+    }
+    write_table(output, artefact.table, meta)
+    table = artefact.table.to_pandas()
+    joints = artefact.facts["joints"]
+    display.table(
+        f"{output}: {artefact.facts['push_count']} push(es), {artefact.facts['sample_count']} torque samples",
+        ("push", "plan", "from (s)", "to (s)", "samples", "max |u_H| (N m)"),
+        (
+            (
+                str(push),
+                "-" if rows["plan"].iloc[0] < 0 else str(rows["plan"].iloc[0]),
+                f"{rows['time_s'].min():.2f}",
+                f"{rows['time_s'].max():.2f}",
+                str(len(rows)),
+                f"{rows[joints].abs().to_numpy().max():.3g}",
+            )
+            for push, rows in table.groupby("push")
+        ),
+        right=("push", "plan", "from (s)", "to (s)", "samples", "max |u_H| (N m)"),
+    )
+    baseline = ", ".join(f"{b:.3g}" for b in artefact.facts["baseline"])
+    display.out.print(f"joints: {', '.join(joints)}; u_H = effort - baseline ({baseline} N m)")

@@ -57,6 +57,16 @@ def parse_int_list(text: str | None, parameter: str) -> list[int] | None:
         raise UsageError("give comma-separated whole numbers", parameter=parameter, value=text) from None
 
 
+def parse_floats(text: str | None, parameter: str) -> tuple[float, ...] | None:
+    """``0.9,17.2,...`` as floats (None stays None)."""
+    if text is None:
+        return None
+    try:
+        return tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise UsageError("give comma-separated numbers", parameter=parameter, value=text) from None
+
+
 #: Largest seed numpy and torch both take.
 MAX_SEED = 2**32 - 1
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, parameters
+from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, parameters, parse_floats
 from ferlctl.errors import UsageError
 from ferlctl.vocabulary import Format
 
@@ -154,6 +154,7 @@ def plan(
     if (pairs_file is None) == (start is None or goal is None):
         raise UsageError("give either `pairs_file` or both `start` and `goal`")
     solver = Solver(iterations=iterations, restarts=restarts, seed=seed)
+    vectors = [np.array(parse_floats(text, name)) for text, name in ((start, "start"), (goal, "goal")) if text]
     claim(output, "ferlctl.plan", [reward, scene, pairs_file], force=force)
     if recording is not None:
         claim(recording, "ferlctl.recording", [reward, scene, pairs_file, output], force=force)
@@ -162,7 +163,6 @@ def plan(
     if pairs_file is not None:
         chosen = read_pairs(pairs_file)
     else:
-        vectors = [np.array([float(v) for v in text.split(",")]) for text in (start or "", goal or "")]
         chosen = pairs_from_arrays(model, vectors[0][None], vectors[1][None])
     planner = Planner(read_reward(reward), load_scene(scene).objects if scene else {}, model=model)
     with display.progress_bar("planning") as bar:

@@ -1,13 +1,14 @@
 """Robot models: a URDF's links and joints, built by pytorch-kinematics, evaluated by a batched kernel.
 
 Kinematics needs links and joints only. The URDF is read here first (plain XML, no DOCTYPE, so no
-entity expansion): links by name, joints by type, parent, child, origin and axis. Nothing else is
-read (visuals, limits, ...); the other elements of <robot> (transmissions, gazebo, materials, ...)
-are counted in one note. The tree is checked here, so a broken file is refused with the element and
-the reason in one line. A joint without an axis turns about x, as the URDF specification says
-(pytorch-kinematics alone would take z); a mimic joint is an independent joint angle (noted). The
-cleaned XML then goes to pytorch-kinematics, which gives the frame tree (BFS order, parents, joint
-types, joint order). Two things are done on top of it:
+entity expansion): links by name, joints by type, parent, child, origin, axis and the position limits
+of revolute and prismatic joints (``RobotModel.limits``, for checking given configurations; continuous
+joints have none). Nothing else is read (visuals, velocity limits, ...); the other elements of <robot>
+(transmissions, gazebo, materials, ...) are counted in one note. The tree is checked here, so a broken
+file is refused with the element and the reason in one line. A joint without an axis turns about x, as
+the URDF specification says (pytorch-kinematics alone would take z); a mimic joint is an independent
+joint angle (noted). The cleaned XML then goes to pytorch-kinematics, which gives the frame tree (BFS
+order, parents, joint types, joint order). Two things are done on top of it:
 
 * exact origins: pytorch-kinematics converts URDF origins to float32 before building transforms,
   so its float64 path is only ~1e-6 accurate; we rebuild every static offset in float64 from our
@@ -48,7 +49,8 @@ _Vector = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class _Joint:
-    """What the kinematics reads of a URDF joint: its type, its two links, its origin and axis."""
+    """What the kinematics reads of a URDF joint: its type, its two links, its origin and axis, and its position
+    limits (lower, upper; infinite for continuous joints and joints without a <limit>)."""
 
     name: str
     type: str
@@ -58,6 +60,7 @@ class _Joint:
     rpy: _Vector
     axis: _Vector
     mimic: bool
+    limits: tuple[float, float] = (-math.inf, math.inf)
 
 
 @dataclass(frozen=True)
@@ -180,7 +183,24 @@ def _parse_joint(source: str, node: ET.Element, number: int, ns: str, links: set
     axis = _vector(source, where, node.find(ns + "axis"), "xyz", _DEFAULT_AXIS)
     if kind in _MOVABLE and not any(axis):
         raise _malformed(source, f"{where}: its <axis> is zero")
-    return _Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, node.find(ns + "mimic") is not None)
+    limits = _limits(source, where, node.find(ns + "limit")) if kind in ("revolute", "prismatic") else None
+    mimic = node.find(ns + "mimic") is not None
+    return _Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, mimic, *([limits] if limits else []))
+
+
+def _limits(source: str, where: str, node: ET.Element | None) -> tuple[float, float] | None:
+    """The (lower, upper) position limits of a <limit> element (the URDF default 0 for an absent bound)."""
+    if node is None:
+        return None
+    try:
+        lower, upper = float(node.get("lower", "0")), float(node.get("upper", "0"))
+    except ValueError:
+        lower = upper = math.nan
+    if not (math.isfinite(lower) and math.isfinite(upper) and lower <= upper):
+        raise _malformed(
+            source, f"{where}: <limit lower={node.get('lower')!r} upper={node.get('upper')!r}> is no range"
+        )
+    return lower, upper
 
 
 def _check_tree(source: str, links: list[str], joints: list[_Joint]) -> None:
@@ -341,6 +361,9 @@ class RobotModel:
         #: Frames of the raw state: the child link of every movable joint, in joint order.
         by_joint = {f.joint: f.name for f in self._frames if f.kind != _FIXED}
         self.frame_names: list[str] = [by_joint[j] for j in range(len(self.joint_names))]
+        by_name = {j.name: j for j in kinematics.joints}
+        #: (J, 2) lower and upper position limits in joint order (rad or m; infinite where the URDF sets none).
+        self.limits = np.asarray([by_name[n].limits for n in self.joint_names], dtype=np.float64).reshape(-1, 2)
         self.ee_frame: str = ee or leaves[0]
         if self.ee_frame not in self.frame_names:
             self.frame_names.append(self.ee_frame)
@@ -394,6 +417,18 @@ class RobotModel:
                 for f in self._frames
             ]
         return self._constants[dtype]
+
+    def check_limits(self, q: np.ndarray, what: str) -> None:
+        """Refuse configurations (B, J) outside the URDF's position limits, naming the first row and joint."""
+        outside = (q < self.limits[:, 0]) | (q > self.limits[:, 1])
+        if outside.any():
+            row, joint = (int(i) for i in np.argwhere(outside)[0])
+            low, high = self.limits[joint]
+            msg = (
+                f"{what} row {row}: {self.joint_names[joint]} = {q[row, joint]:.4g} is outside its limits "
+                f"[{low:.4g}, {high:.4g}] ({self.source})"
+            )
+            raise KinematicsError(msg)
 
     def frames(self, q: torch.Tensor, names: Sequence[str] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Rotations (B, F, 3, 3) and positions (B, F, 3) of the named frames (default: raw-state frames)."""

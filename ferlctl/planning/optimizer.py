@@ -200,13 +200,14 @@ class Planner:
 
     # ---- the problem ---- #
 
-    def objective(self, knots: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots."""
-        cost, penalty, _, _ = self._parts(knots, self.problem.penalty)
+    def objective(self, knots: torch.Tensor, weights: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
+        ``weights`` (P, S): per-problem weights of the state terms (``cost.state_names``) instead of the reward's."""
+        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, weights)
         return cost, penalty
 
     def _parts(
-        self, knots: torch.Tensor, weight: float
+        self, knots: torch.Tensor, weight: float, weights: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
         p, k, j = knots.shape
@@ -218,7 +219,7 @@ class Planner:
         if self.cost.state_names:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
             values = self.cost.features(feature_states).reshape(p, k - 1, self.problem.interpolation, -1)
-            weighted = values.mean(2) * self.cost.state_weights
+            weighted = values.mean(2) * (self.cost.state_weights if weights is None else weights.unsqueeze(1))
             learned = torch.tensor(self.cost.learned_mask)
             per_segment = weighted[..., ~learned].sum(-1) + weighted[..., learned].sum(-1).abs()
             cost = cost + (per_segment * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
@@ -256,15 +257,24 @@ class Planner:
     # ---- solving ---- #
 
     def plan(
-        self, starts: np.ndarray, goals: np.ndarray, solver: Solver | None = None, *, seed: np.ndarray | None = None
+        self,
+        starts: np.ndarray,
+        goals: np.ndarray,
+        solver: Solver | None = None,
+        *,
+        seed: np.ndarray | None = None,
+        weights: np.ndarray | None = None,
     ) -> PlanResult:
         """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
-        knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts."""
+        knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts.
+        ``weights`` (B, S): each pair's own weights of the state terms (``cost.state_names``), e.g. a grid of
+        rewards planned in one batch."""
         solver = solver or Solver()
         start, goal = self._check(starts, "starts"), self._check(goals, "goals")
         if len(start) != len(goal):
             msg = f"starts ({len(start)}) and goals ({len(goal)}) differ in number"
             raise KinematicsError(msg)
+        own = None if weights is None else self._weights(weights, len(start))
         runs = solver.restarts + 1
         pairs, inner_count = len(start), self.problem.knots - 2
         straight = straight_line(start, goal, self.problem.knots)
@@ -277,10 +287,15 @@ class Planner:
             initial[:, 1:] += torch.as_tensor(noise, dtype=self.dtype)
         flat_start = start.repeat_interleave(runs, 0)
         flat_goal = goal.repeat_interleave(runs, 0)
+        flat_weights = None if own is None else own.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
         parts = [
             self._solve(
-                flat_start[i : i + solver.chunk], flat_goal[i : i + solver.chunk], inner[i : i + solver.chunk], solver
+                flat_start[i : i + solver.chunk],
+                flat_goal[i : i + solver.chunk],
+                inner[i : i + solver.chunk],
+                solver,
+                None if flat_weights is None else flat_weights[i : i + solver.chunk],
             )
             for i in range(0, len(inner), solver.chunk)
         ]
@@ -289,8 +304,8 @@ class Planner:
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
-            cost, penalty = self.objective(knots)
-            straight_cost, straight_penalty = self.objective(straight)
+            cost, penalty = self.objective(knots, own)
+            straight_cost, straight_penalty = self.objective(straight, own)
             waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
             violation = self._violation(waypoints)
         return PlanResult(
@@ -314,6 +329,15 @@ class Planner:
         if not np.isfinite(array).all():
             msg = f"{name}: row {int(np.argwhere(~np.isfinite(array))[0][0])} holds a non-finite joint angle"
             raise KinematicsError(msg)
+        self.model.check_limits(array, name)
+        return torch.as_tensor(array, dtype=self.dtype)
+
+    def _weights(self, weights: np.ndarray, pairs: int) -> torch.Tensor:
+        array = np.asarray(weights, dtype=np.float64)
+        expected = (pairs, len(self.cost.state_names))
+        if array.shape != expected or not np.isfinite(array).all():
+            msg = f"weights: expected finite state-term weights of shape {expected}, got {array.shape}"
+            raise UsageError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 
     def _seed(self, seed: np.ndarray, pairs: int) -> torch.Tensor:
@@ -334,7 +358,12 @@ class Planner:
         return torch.clamp(self.problem.table_limit - z, min=0.0).amax(1).numpy()
 
     def _solve(
-        self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver
+        self,
+        start: torch.Tensor,
+        goal: torch.Tensor,
+        inner: torch.Tensor,
+        solver: Solver,
+        weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         weight = self.problem.penalty
         free = self.problem.knots - 2
@@ -345,7 +374,8 @@ class Planner:
         def fun(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
             x = x.detach().to(self.dtype).requires_grad_(True)
             with torch.enable_grad():
-                cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight)
+                own = None if weights is None else weights[rows]
+                cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight, own)
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
                 known = efficiency.repeat(len(rows), 1, 1)

@@ -42,7 +42,7 @@ __getattr__ = lazy(
         "write_ros1": "writers",
         "write_rosbag2": "writers",
         "Correction": "corrections",
-        "CorrectionOptions": "corrections",
+        "CorrectionOptions": "options",
         "read_correction": "corrections",
         "write_correction": "corrections",
     },

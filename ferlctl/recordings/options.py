@@ -6,7 +6,15 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ferlctl.errors import UsageError
+from ferlctl.recordings.writers import ANNOTATION_TOPIC
 from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
+
+#: Topic of the plans a robot executes during a correction session (JointTrajectory).
+PLAN_TOPIC = "/ferl/plan"
+#: The authors' per-joint interaction thresholds (N m), ``INTERACTION_TORQUE_EPSILON``.
+AUTHORS_EPSILON = (4.0, 5.0, 3.0, 4.0, 1.5, 1.5, 1.5)
+#: The authors' sensed-torque bias of their JACO2 (N m), ``INTERACTION_TORQUE_THRESHOLD``.
+AUTHORS_BASELINE = (0.88414821, 17.22751856, -0.40134936, 6.23537946, -0.90013662, 1.32379884, 0.10218059)
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -56,3 +64,16 @@ class IngestOptions:
             raise UsageError("applies to feature traces, not demonstrations", parameter="order", value=str(self.order))
         if not self.trim >= 0:
             raise UsageError("must be 0 or more", parameter="trim", value=self.trim)
+
+
+@dataclass(frozen=True)
+class CorrectionOptions:
+    """Which topics hold what, and how a push is told apart: torque minus ``baseline`` above ``epsilon``
+    on some joint. ``baseline`` None: the session annotation's ``torque_baseline``, else zeros."""
+
+    topic: str | None = None
+    plan_topic: str = PLAN_TOPIC
+    annotations: str = ANNOTATION_TOPIC
+    baseline: tuple[float, ...] | None = None
+    epsilon: tuple[float, ...] = AUTHORS_EPSILON
+    fmt: Format | None = None

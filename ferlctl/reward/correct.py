@@ -19,6 +19,8 @@ import torch
 
 from ferlctl.errors import UsageError
 from ferlctl.planning.optimizer import Planner, PlanResult, Problem, Solver
+from ferlctl.recordings.corrections import no_push
+from ferlctl.reward.beliefs import BeliefGrid, PushBelief, push_belief
 from ferlctl.reward.confidence import LAMBDA, THRESHOLD, Confidence, Gradient, confidence
 from ferlctl.reward.corrections import STEP, Deformation, FeatureSums, Rule, feature_change, knots_of, update_weights
 from ferlctl.reward.terms import Reward, make_reward, make_term
@@ -33,7 +35,8 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class CorrectOptions:
-    """The update (rule, step), the deformation, beta-hat (lambda, threshold, gradient) and the replanner."""
+    """The update (rule, step), the deformation, beta-hat (lambda, threshold, gradient), the replanner, and
+    the paper's belief over (theta, beta) to compare with beta-hat (None: not computed)."""
 
     rule: Rule = Rule.max
     step: float = STEP
@@ -43,11 +46,15 @@ class CorrectOptions:
     gradient: Gradient = Gradient.true
     solver: Solver = field(default_factory=Solver)
     problem: Problem = field(default_factory=Problem)
+    belief: BeliefGrid | None = None
 
 
 @dataclass
 class Step:
-    """What one push did: weights before/after, dPhi per sample (S, K), beta-hat, the trajectories."""
+    """What one push did: weights before/after, dPhi per sample (S, K), beta-hat, the trajectories, and with a
+    ground truth the person's cost of the executed and the replanned trajectory twice: as the authors'
+    ``featurize`` sum (``ground_truth_*``, the statistic the update uses) and as the planning objective the
+    robot would minimise under the person's reward (``objective_*``: efficiency and segment-weighted features)."""
 
     reward: Reward
     before: dict[str, float]
@@ -60,6 +67,9 @@ class Step:
     replanned: PlanResult
     ground_truth_before: float | None
     ground_truth_after: float | None
+    objective_before: float | None
+    objective_after: float | None
+    beliefs: list[PushBelief] = field(default_factory=list)  # the robot's features, then after an expansion
 
     @property
     def explained(self) -> bool:
@@ -126,12 +136,18 @@ def correct(
             gradient=options.gradient,
         )
 
+    def compare(judged: Planner, verdict: Confidence, grid: BeliefGrid) -> PushBelief:
+        return push_belief(judged, waypoints, rows[0], torques[0], verdict, grid)
+
     verdict = judge(planner)
+    beliefs = [] if options.belief is None else [compare(planner, verdict, options.belief)]
     expanded = None
     if feature is not None and not verdict.explained:
         reward = expand(reward, feature)
         expanded = reward.terms[-1].name
         planner = Planner(reward, objects, model=model, problem=options.problem, dtype=torch.float64)
+        if options.belief is not None:
+            beliefs.append(compare(planner, judge(planner), options.belief))
     sums = FeatureSums(planner)
     change = feature_change(sums, waypoints, rows, torques).numpy()
     before = np.asarray([t.weight for t in reward.terms])
@@ -139,11 +155,15 @@ def correct(
     replanner = Planner(updated, objects, model=planner.model, problem=options.problem, dtype=torch.float64)
     seed = knots_of(tau, options.problem.times(), options.problem.knots)[None]
     replanned = replanner.plan(tau[None, 0], tau[None, -1], options.solver, seed=seed)
-    scores: tuple[float | None, float | None] = (None, None)
+    scores: list[float | None] = [None] * 4
     if ground_truth is not None:
-        scorer = Planner(ground_truth, objects, model=planner.model, dtype=torch.float64)
+        scorer = Planner(ground_truth, objects, model=planner.model, problem=options.problem, dtype=torch.float64)
         total = scorer.score(np.stack([tau, replanned.waypoints[0]])).total
-        scores = (float(total[0]), float(total[1]))
+        knots = torch.as_tensor(np.concatenate([seed, replanned.knots]), dtype=torch.float64)
+        with torch.no_grad():
+            cost, penalty = scorer.objective(knots)
+        objective = (cost + penalty).numpy()
+        scores = [float(total[0]), float(total[1]), float(objective[0]), float(objective[1])]
     return Step(
         updated,
         reward.weights(),
@@ -154,7 +174,11 @@ def correct(
         expanded,
         tau,
         replanned,
-        *scores,
+        ground_truth_before=scores[0],
+        ground_truth_after=scores[1],
+        objective_before=scores[2],
+        objective_after=scores[3],
+        beliefs=beliefs,
     )
 
 
@@ -172,8 +196,7 @@ def correct_recording(
     (the first one: a plan from the tracked start to the tracked end under ``reward``)."""
     options = options or CorrectOptions()
     if not correction.pushes:
-        msg = f"{correction.path}: no push above the torque thresholds while a plan executed"
-        raise UsageError(msg)
+        raise no_push(correction.path)
     steps: list[Step] = []
     previous: np.ndarray | None = None
     pending = feature  # added once, at the first unexplained push

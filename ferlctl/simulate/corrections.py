@@ -2,15 +2,27 @@
 
 The robot executes a plan that is optimal under a reward missing one ground-truth feature (the paper's
 tasks 1-3: true theta = (coffee 0, known 10, unknown 10), the robot knows coffee and the known one).
-The person pushes where a push helps most: at the time whose deformation window has the steepest
-ground-truth cost, against that gradient (u = -strength g / ||g||, at least 1.25 times the interaction
-threshold on some joint, so the robot feels it), for ``duration`` seconds with noise on every torque
-sample. The arm yields by u / stiffness (the authors' PID gain) while pushed; the sensed torque is the
-authors' bias + u + sensor noise. Deterministic for a seed (``Stream.pushes``).
+The person pushes where a push helps most: at the time whose deformation window has the steepest cost,
+against that gradient, for ``duration`` seconds with noise on every torque sample (at least 1.25 times the
+interaction threshold on some joint, so the robot feels it). Two choices make the push a person's:
+
+- The cost pushed against is where the robot's reward disagrees with the person's, (theta_true -
+  theta_robot) . Phi: an expert who knows what the robot gets wrong corrects that, one feature at a time
+  (the paper's expert; Bajcsy et al. 2018), and stops when the robot's reward is theirs. Without the robot's
+  weights it is the whole true cost, whose gradient never vanishes (the table feature is the EE height:
+  lower is always cheaper), so the learned weight then grows with every push instead of settling.
+- The hand's orientation is held: the torque lies in the null space of the EE rotation's Jacobian at the
+  pushed configuration (every weighted true feature is a function of the EE position; a joint-space
+  gradient push lets the compliant arm turn the cup, and coffee's |dPhi| then outgrows the corrected
+  feature's, so rule ``max`` spends the push on coffee, which the authors' real pushes never weighted).
+
+The arm yields by u / stiffness (the authors' PID gain) while pushed; the sensed torque is the authors'
+bias + u + sensor noise. Deterministic for a seed (``Stream.pushes``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,7 +32,7 @@ import torch
 
 from ferlctl.errors import UsageError
 from ferlctl.planning.optimizer import Planner, Problem
-from ferlctl.planning.pairs import generate_pairs
+from ferlctl.planning.pairs import ee_positions, generate_pairs
 from ferlctl.recordings.corrections import (
     AUTHORS_BASELINE,
     AUTHORS_EPSILON,
@@ -64,7 +76,8 @@ TASKS = {1: Task(1, "table", "laptop"), 2: Task(2, "laptop", "table"), 3: Task(3
 @dataclass(frozen=True)
 class PusherStyle:
     """How the person pushes: torque norm (N m), duration (s), sample rate (Hz), relative noise per sample,
-    sensor noise (N m), the arm's stiffness (N m / rad) and how many pairs to pick the worst plans from."""
+    sensor noise (N m), the arm's stiffness (N m / rad), how many pairs to pick the worst plans from, and
+    whether the hand's orientation is held."""
 
     strength: float = 12.0
     duration: float = 0.8
@@ -73,6 +86,7 @@ class PusherStyle:
     sensor_noise: float = 0.2
     stiffness: float = 50.0
     candidates: int = 32
+    hold: bool = True
 
 
 @dataclass
@@ -85,14 +99,27 @@ class SimulatedPush:
     torques: np.ndarray
 
 
+def _orientation_kept(model: RobotModel, q: np.ndarray) -> torch.Tensor:
+    """(C, J, J) projectors onto the joint directions that leave the EE rotation unchanged at each q (C, J)."""
+    angles = torch.as_tensor(q, dtype=torch.float64).requires_grad_(True)
+    rotation = model.frames(angles, [model.ee_frame])[0][:, 0].reshape(len(q), 9)
+    jacobian = torch.stack(
+        [torch.autograd.grad(rotation[:, i].sum(), angles, retain_graph=i < 8)[0] for i in range(9)], 1
+    )
+    turning: torch.Tensor = torch.linalg.svd(jacobian).Vh[:, :3]  # a rotation has three degrees of freedom
+    return torch.eye(q.shape[1], dtype=torch.float64) - turning.transpose(1, 2) @ turning
+
+
 def choose_push(
     ground_truth: Planner,
     waypoints: np.ndarray,
     style: PusherStyle,
     deformation: Deformation,
     rng_: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Push times (S,) and torques (S, J) against the steepest ground-truth cost gradient of a deformation."""
+    robot: Mapping[str, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Push times (S,) and torques (S, J) against the steepest gradient of the cost the robot gets wrong,
+    (theta_true - ``robot``) . Phi (``robot`` None: the whole true cost); None when nothing is wrong."""
     problem = ground_truth.problem
     samples = max(1, round(style.duration * style.rate_hz))
     span = (samples - 1) / style.rate_hz
@@ -100,15 +127,18 @@ def choose_push(
     candidates = candidates[candidates + span < problem.horizon]
     rows = torch.as_tensor(deformation.rows(candidates + span, problem.timestep, len(waypoints)))
     sums = FeatureSums(ground_truth)
-    weights = torch.tensor([t.weight for t in ground_truth.reward.terms], dtype=torch.float64)
+    own = robot or {}
+    weights = torch.tensor([t.weight - own.get(t.name, 0.0) for t in ground_truth.reward.terms], dtype=torch.float64)
     u = torch.zeros(len(candidates), len(waypoints[0]), dtype=torch.float64, requires_grad=True)
     cost = sums(deform(torch.as_tensor(waypoints), rows, u)) @ weights
     (gradient,) = torch.autograd.grad(cost.sum(), u)
+    if style.hold:
+        pushed = np.clip(deformation.index(candidates + span, problem.timestep), 0, len(waypoints) - 1)
+        gradient = (_orientation_kept(ground_truth.model, waypoints[pushed]) @ gradient.unsqueeze(-1)).squeeze(-1)
     norms = gradient.norm(dim=1).numpy() * (np.abs(rows.numpy()).sum(1) > 0)
     best = int(norms.argmax())
-    if norms[best] == 0:
-        msg = "the ground-truth cost does not change under any push: nothing to correct"
-        raise UsageError(msg)
+    if norms[best] <= 1e-9 * max(1.0, float(weights.abs().max())):
+        return None
     direction = -gradient[best].numpy() / norms[best]
     push = style.strength * direction
     push *= max(1.0, 1.25 / float((np.abs(push) / np.asarray(AUTHORS_EPSILON)).max()))
@@ -159,9 +189,11 @@ def simulate_push(
     style: PusherStyle | None = None,
     fmt: Format = Format.mcap,
     record: dict[str, str] | None = None,
+    robot: Reward | None = None,
 ) -> SimulatedPush:
-    """Push once against executed ``plan`` (N, J) toward lower ground-truth cost; write the recording."""
-    return _push(
+    """Push once against executed ``plan`` (N, J) where the ``robot``'s reward (None: no feature) disagrees with
+    ``ground_truth``; write the recording."""
+    pushed = _push(
         output,
         model,
         objects,
@@ -171,7 +203,12 @@ def simulate_push(
         style or PusherStyle(),
         fmt,
         {"seed": str(seed), **(record or {})},
+        robot.weights() if robot is not None else None,
     )
+    if pushed is None:
+        msg = "the robot's reward agrees with the person's along this plan: nothing to correct"
+        raise UsageError(msg)
+    return pushed
 
 
 def _push(
@@ -184,9 +221,13 @@ def _push(
     style: PusherStyle,
     fmt: Format,
     record: dict[str, str],
-) -> SimulatedPush:
+    robot: Mapping[str, float] | None,
+) -> SimulatedPush | None:
     planner = Planner(ground_truth, objects, model=model, dtype=torch.float64)
-    times, torques = choose_push(planner, plan, style, Deformation(), generator)
+    chosen = choose_push(planner, plan, style, Deformation(), generator, robot)
+    if chosen is None:
+        return None
+    times, torques = chosen
     annotation: dict[str, object] = {"objects": {k: list(v) for k, v in objects.items()}}
     session = _session(plan, planner.problem, times, torques, style, list(model.joint_names), generator, annotation)
     session.provenance = record
@@ -239,19 +280,26 @@ def simulate_corrections(
         "scene": scene.source or "",
     }
     generator = rng(seed, Stream.pushes)
-    truth = chosen.ground_truth()
-    return [
-        _push(output / f"correction-{i}{suffix}", model, scene.objects, plan, truth, generator, style, fmt, record)
-        for i, plan in enumerate(plans)
-    ]
+    truth, robot = chosen.ground_truth(), chosen.initial().weights()
+    pushes = []
+    for i, plan in enumerate(plans):
+        path = output / f"correction-{i}{suffix}"
+        pushed = _push(path, model, scene.objects, plan, truth, generator, style, fmt, record, robot)
+        if pushed is None:  # never for the worst plans: the unknown feature is expressed on them
+            msg = f"plan {i} does not express the unknown {chosen.unknown}: nothing to correct"
+            raise UsageError(msg)
+        pushes.append(pushed)
+    return pushes
 
 
 @dataclass
 class Lesson:
-    """A simulated teaching session: the reward reached, the steps of every push, and the pairs skipped."""
+    """A simulated teaching session: the reward reached, the steps of every push, the passes over the pairs,
+    and the pairs the person was satisfied with in the last pass."""
 
     reward: Reward
     steps: list[Step]
+    rounds: int
     satisfied: list[int]
 
 
@@ -267,35 +315,48 @@ def teach(
     options: CorrectOptions | None = None,
     style: PusherStyle | None = None,
     tolerance: float = 0.05,
+    rounds: int = 4,
 ) -> Lesson:
-    """The person corrects the robot once per start-goal pair of ``plans`` (B, N, J), in order: the robot plans
-    under its current reward; the person pushes unless that plan's ground-truth cost is within ``tolerance``
-    (relative) of the ground-truth optimum; each push is recorded, read back and learned from, the first
-    unexplained one adding ``feature`` (default: the task's unknown ground truth, a stand-in learned feature)."""
+    """The person corrects the robot on the start-goal pairs of ``plans`` (B, N, J; the initial reward's plans),
+    in order, pass after pass until a pass needs no push (at most ``rounds``). The robot plans under its current
+    reward; the person pushes unless its hand stays within ``tolerance`` m (mean over the waypoints, the paper's
+    behaviour distance) of where the robot's plan under the true reward has it, or the robot's weights already
+    agree with theirs along the plan. Each push is recorded, read back and learned from, the first unexplained
+    one adding ``feature`` (default: the task's unknown ground truth, a stand-in learned feature), which the
+    person knows as theirs."""
     from ferlctl.recordings.corrections import read_correction
     from ferlctl.reward.correct import correct
 
     style = style or PusherStyle()
     truth = task.ground_truth()
     scorer = Planner(truth, objects, model=model, dtype=torch.float64)
-    optimum = np.minimum(
-        scorer.score(scorer.plan(plans[:, 0], plans[:, -1]).waypoints).total, scorer.score(plans).total
-    )
+    wanted = ee_positions(model, scorer.plan(plans[:, 0], plans[:, -1]).waypoints.reshape(-1, plans.shape[2]))
+    wanted = wanted.reshape(len(plans), -1, 3)
     generator = rng(seed, Stream.pushes)
     reward = task.initial()
     pending: str | Path | None = feature or task.unknown
+    learned: str | None = None
     steps: list[Step] = []
-    satisfied: list[int] = []
+    record = {"task": str(task.number), "seed": str(seed)}
     directory.mkdir(parents=True, exist_ok=True)
-    for i, (start, goal) in enumerate(zip(plans[:, 0], plans[:, -1], strict=True)):
-        plan = Planner(reward, objects, model=model, dtype=torch.float64).plan(start[None], goal[None]).waypoints[0]
-        if float(scorer.score(plan[None]).total[0]) - optimum[i] <= tolerance * abs(optimum[i]):
-            satisfied.append(i)
-            continue
-        path = directory / f"push-{i}.mcap"
-        _push(path, model, objects, plan, truth, generator, style, Format.mcap, {"task": str(task.number)})
-        (push,) = read_correction(path).pushes
-        step = correct(reward, objects, push, options, model=model, feature=pending, ground_truth=truth)
-        steps.append(step)
-        reward, pending = step.reward, None if step.expanded else pending
-    return Lesson(reward, steps, satisfied)
+    for done in range(1, rounds + 1):
+        satisfied: list[int] = []
+        for i, (start, goal) in enumerate(zip(plans[:, 0], plans[:, -1], strict=True)):
+            planner = Planner(reward, objects, model=model, dtype=torch.float64)
+            plan = planner.plan(start[None], goal[None]).waypoints[0]
+            own = reward.weights()
+            if learned is not None:
+                own[task.unknown] = own.pop(learned)
+            path = directory / f"push-{done}-{i}.mcap"
+            close = float(np.linalg.norm(ee_positions(model, plan) - wanted[i], axis=1).mean()) <= tolerance
+            if close or _push(path, model, objects, plan, truth, generator, style, Format.mcap, record, own) is None:
+                satisfied.append(i)
+                continue
+            (push,) = read_correction(path).pushes
+            step = correct(reward, objects, push, options, model=model, feature=pending, ground_truth=truth)
+            steps.append(step)
+            reward, learned = step.reward, step.expanded or learned
+            pending = None if learned else pending
+        if len(satisfied) == len(plans):
+            break
+    return Lesson(reward, steps, done, satisfied)

@@ -45,4 +45,7 @@ def test_reward_and_plan_bad_input(tmp_path: Path) -> None:
     assert_user_error(run_cli("plan", reward, "-o", out), 2, "--pairs")
     q = ",".join(["0.5"] * 7)
     assert_user_error(run_cli("plan", reward, "--start", q, "--goal", q, "-o", out), 1, "laptop")
+    assert_user_error(run_cli("plan", reward, "--start", "1,2,x", "--goal", q, "-o", out), 2, "--start 1,2,x")
+    low = "1.228,6.106,4.217,3.338,5.285,3.057,2.99"  # the end effector half a metre below the table
+    assert_user_error(run_cli("plan", reward, "--start", low, "--goal", q, "-o", out), 1, "starts row 0", "below")
     assert not out.exists()

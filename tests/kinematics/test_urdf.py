@@ -226,3 +226,14 @@ def test_the_cli_loads_a_lab_urdf_with_one_note_and_refuses_a_tree_without_ee(tm
         1,
         "joint \"elbow[@name='pr2']\": <origin xyz='0.3 [bold]0[/bold] 0'> is not three finite numbers",
     )
+
+
+def test_position_limits_are_read_and_given_configurations_checked(tmp_path: Path) -> None:
+    model = load_text(tmp_path, TOY_URDF)
+    np.testing.assert_array_equal(model.limits, [[-3.0, 3.0], [0.0, 0.5], [-np.inf, np.inf]])  # wrist: continuous
+    model.check_limits(np.array([[2.9, 0.5, 40.0]]), "starts")
+    with pytest.raises(KinematicsError, match=r"starts row 1: lift = 0.6 is outside its limits \[0, 0.5\]"):
+        model.check_limits(np.array([[0.0, 0.1, 0.0], [0.0, 0.6, 0.0]]), "starts")
+    backwards = TOY_URDF.replace('lower="0" upper="0.5"', 'lower="0.5" upper="0"')
+    with pytest.raises(KinematicsError, match=r"joint 'lift'.*no range"):
+        load_text(tmp_path, backwards)

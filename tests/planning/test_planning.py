@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from ferlctl.artefacts import provenance
+from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
@@ -114,6 +115,23 @@ def test_problems_do_not_couple_in_a_batch(model: RobotModel, task_planner: Plan
     alone = planner.plan(pairs.starts[2:3], pairs.goals[2:3], Solver(iterations=20))
     np.testing.assert_allclose(together.knots[2], alone.knots[0], atol=1e-8)
     assert together.iterations[2] == alone.iterations[0]
+
+
+def test_per_pair_weights_plan_each_pair_as_its_own_reward(model: RobotModel) -> None:
+    pairs = generate_pairs(model, 3, seed=4)
+    grid = np.array([[0.0, 10.0, 10.0], [5.0, 2.0, 0.0], [0.0, 0.0, 20.0]])
+    planner = Planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
+    solver = Solver(iterations=15)
+    batch = planner.plan(pairs.starts, pairs.goals, solver, weights=grid)
+    for i, weights in enumerate(grid):
+        reward = make_reward([make_term(f, w) for (f, _), w in zip(TASK, weights, strict=True)])
+        alone = Planner(reward, OBJECTS, model=model, dtype=torch.float64).plan(
+            pairs.starts[i : i + 1], pairs.goals[i : i + 1], solver
+        )
+        np.testing.assert_allclose(batch.knots[i], alone.knots[0], atol=1e-8)
+        np.testing.assert_allclose(batch.objective[i], alone.objective[0], rtol=1e-10)
+    with pytest.raises(UsageError, match=r"weights: expected finite state-term weights of shape \(3, 3\)"):
+        planner.plan(pairs.starts, pairs.goals, solver, weights=grid[:, :2])
 
 
 def test_scores_sum_features_over_waypoints_after_the_start(model: RobotModel) -> None:
