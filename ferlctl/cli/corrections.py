@@ -106,7 +106,7 @@ def correct(
         display.error(
             f"push {unexplained[0]} is not explained by the reward's features (every beta-hat below {THRESHOLD:g}): "
             "teach the missing feature with feature traces, learn it (ferlctl learn-feature), and rerun with "
-            "--expand FEATURE_DIR; nothing was written"
+            f"--expand FEATURE_DIR; {output} was not written"
         )
         raise typer.Exit(UNEXPLAINED)
     write_reward(output, steps[-1].reward)

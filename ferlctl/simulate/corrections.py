@@ -7,14 +7,18 @@ against that gradient, for ``duration`` seconds with noise on every torque sampl
 interaction threshold on some joint, so the robot feels it). Two choices make the push a person's:
 
 - The cost pushed against is where the robot's reward disagrees with the person's, (theta_true -
-  theta_robot) . Phi: an expert who knows what the robot gets wrong corrects that, one feature at a time
-  (the paper's expert; Bajcsy et al. 2018), and stops when the robot's reward is theirs. Without the robot's
-  weights it is the whole true cost, whose gradient never vanishes (the table feature is the EE height:
-  lower is always cheaper), so the learned weight then grows with every push instead of settling.
-- The hand's orientation is held: the torque lies in the null space of the EE rotation's Jacobian at the
-  pushed configuration (every weighted true feature is a function of the EE position; a joint-space
-  gradient push lets the compliant arm turn the cup, and coffee's |dPhi| then outgrows the corrected
-  feature's, so rule ``max`` spends the push on coffee, which the authors' real pushes never weighted).
+  theta_robot) . Phi: an expert who knows what the robot gets wrong corrects that and stops when the
+  robot's reward is theirs (the paper's expert). Without the robot's weights it is the whole true cost,
+  whose gradient never vanishes (the table feature is the EE height: lower is always cheaper), so the
+  learned weight then grows with every push instead of settling.
+- One feature at a time (Bajcsy et al. 2018, which the paper follows for its ``max`` rule): the push is
+  projected off the gradients of the features the robot already weights as the person does, so they do
+  not change to first order. A plain joint-space gradient push lowering the arm also turns the cup:
+  coffee's |dPhi| then outgrows the table's, so rule ``max`` spends the push on coffee, which the
+  authors' real pushes never weighted.
+- Never against their own taste: a push must lower the person's true cost (to first order). An expert
+  seeing a plan a little off for a robot that weights a feature slightly above them would otherwise push
+  the arm toward what they dislike, and one full-strength push takes the weight far below.
 
 The arm yields by u / stiffness (the authors' PID gain) while pushed; the sensed torque is the authors'
 bias + u + sensor noise. Deterministic for a seed (``Stream.pushes``).
@@ -77,7 +81,8 @@ TASKS = {1: Task(1, "table", "laptop"), 2: Task(2, "laptop", "table"), 3: Task(3
 class PusherStyle:
     """How the person pushes: torque norm (N m), duration (s), sample rate (Hz), relative noise per sample,
     sensor noise (N m), the arm's stiffness (N m / rad), how many pairs to pick the worst plans from, and
-    whether the hand's orientation is held."""
+    whether they correct one feature at a time (the push leaves the features the robot weights right as
+    they are, to first order)."""
 
     strength: float = 12.0
     duration: float = 0.8
@@ -86,7 +91,7 @@ class PusherStyle:
     sensor_noise: float = 0.2
     stiffness: float = 50.0
     candidates: int = 32
-    hold: bool = True
+    single: bool = True
 
 
 @dataclass
@@ -99,17 +104,6 @@ class SimulatedPush:
     torques: np.ndarray
 
 
-def _orientation_kept(model: RobotModel, q: np.ndarray) -> torch.Tensor:
-    """(C, J, J) projectors onto the joint directions that leave the EE rotation unchanged at each q (C, J)."""
-    angles = torch.as_tensor(q, dtype=torch.float64).requires_grad_(True)
-    rotation = model.frames(angles, [model.ee_frame])[0][:, 0].reshape(len(q), 9)
-    jacobian = torch.stack(
-        [torch.autograd.grad(rotation[:, i].sum(), angles, retain_graph=i < 8)[0] for i in range(9)], 1
-    )
-    turning: torch.Tensor = torch.linalg.svd(jacobian).Vh[:, :3]  # a rotation has three degrees of freedom
-    return torch.eye(q.shape[1], dtype=torch.float64) - turning.transpose(1, 2) @ turning
-
-
 def choose_push(
     ground_truth: Planner,
     waypoints: np.ndarray,
@@ -119,7 +113,8 @@ def choose_push(
     robot: Mapping[str, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Push times (S,) and torques (S, J) against the steepest gradient of the cost the robot gets wrong,
-    (theta_true - ``robot``) . Phi (``robot`` None: the whole true cost); None when nothing is wrong."""
+    (theta_true - ``robot``) . Phi (``robot`` None: the whole true cost), at a time where that push also lowers
+    the true cost; None when no such push exists."""
     problem = ground_truth.problem
     samples = max(1, round(style.duration * style.rate_hz))
     span = (samples - 1) / style.rate_hz
@@ -128,14 +123,19 @@ def choose_push(
     rows = torch.as_tensor(deformation.rows(candidates + span, problem.timestep, len(waypoints)))
     sums = FeatureSums(ground_truth)
     own = robot or {}
-    weights = torch.tensor([t.weight - own.get(t.name, 0.0) for t in ground_truth.reward.terms], dtype=torch.float64)
+    truth = torch.tensor([t.weight for t in ground_truth.reward.terms], dtype=torch.float64)
+    weights = truth - torch.tensor([own.get(t.name, 0.0) for t in ground_truth.reward.terms], dtype=torch.float64)
     u = torch.zeros(len(candidates), len(waypoints[0]), dtype=torch.float64, requires_grad=True)
-    cost = sums(deform(torch.as_tensor(waypoints), rows, u)) @ weights
-    (gradient,) = torch.autograd.grad(cost.sum(), u)
-    if style.hold:
-        pushed = np.clip(deformation.index(candidates + span, problem.timestep), 0, len(waypoints) - 1)
-        gradient = (_orientation_kept(ground_truth.model, waypoints[pushed]) @ gradient.unsqueeze(-1)).squeeze(-1)
-    norms = gradient.norm(dim=1).numpy() * (np.abs(rows.numpy()).sum(1) > 0)
+    phi = sums(deform(torch.as_tensor(waypoints), rows, u))
+    each = torch.stack([torch.autograd.grad(phi[:, k].sum(), u, retain_graph=True)[0] for k in range(len(weights))], 1)
+    gradient = (weights[:, None] * each).sum(1)  # (C, J): d cost / d u at each candidate time
+    kept = weights == 0
+    if style.single and bool(kept.any()):  # leave the features the robot already weights right unchanged
+        fixed = each[:, kept].transpose(1, 2)  # (C, J, m)
+        gradient = gradient - (fixed @ (torch.linalg.pinv(fixed) @ gradient.unsqueeze(-1))).squeeze(-1)
+    # never toward what the person dislikes: the push (along -gradient) must lower their true cost
+    lowers = ((truth[:, None] * each).sum(1) * gradient).sum(1) > 0
+    norms = gradient.norm(dim=1).numpy() * (np.abs(rows.numpy()).sum(1) > 0) * lowers.numpy()
     best = int(norms.argmax())
     if norms[best] <= 1e-9 * max(1.0, float(weights.abs().max())):
         return None

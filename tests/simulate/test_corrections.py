@@ -39,31 +39,24 @@ def test_task_1_push_is_unexplained_until_the_laptop_feature_is_added(model: Rob
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "task",
-    [
-        1,
-        pytest.param(
-            2,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="rule max spends pushes on coffee (largest |dPhi|, clipped at 0): table reaches only ~3.8",
-            ),
-        ),
-        3,
-    ],
-)
-def test_a_session_reaches_known_to_learned_near_one_and_never_raises_the_cost(
+@pytest.mark.parametrize("task", [1, 2, 3])
+def test_sessions_reach_known_to_learned_near_one_and_every_update_lowers_the_true_objective(
     model: RobotModel, tmp_path: Path, task: int
 ) -> None:
     chosen = TASKS[task]
-    plans = worst_plans(model, SCENE.objects, chosen, 3, seed=1, candidates=16)
-    lesson = teach(tmp_path, model, SCENE.objects, chosen, plans, seed=1)
-    assert lesson.steps
-    assert not lesson.steps[0].explained
-    moved = [s for s in lesson.steps if s.before != s.after]
-    assert all(s.ground_truth_after <= s.ground_truth_before for s in moved)  # type: ignore[operator]
-    weights = lesson.reward.weights()
-    ratio = weights[chosen.known] / weights[chosen.unknown]
-    assert 0.5 <= ratio <= 2.0, weights
-    assert np.isfinite(list(weights.values())).all()
+    for seed in (0, 1, 2):
+        plans = worst_plans(model, SCENE.objects, chosen, 3, seed=seed, candidates=16)
+        lesson = teach(tmp_path / str(seed), model, SCENE.objects, chosen, plans, seed=seed)
+        assert lesson.steps
+        assert not lesson.steps[0].explained
+        assert lesson.steps[0].expanded == chosen.unknown
+        moved = [s for s in lesson.steps if s.before != s.after]
+        # the person's cost as the robot would minimise it under their reward (the featurize sum may rise)
+        assert all(s.objective_after < s.objective_before for s in moved), [  # type: ignore[operator]
+            (s.objective_before, s.objective_after) for s in moved
+        ]
+        weights = lesson.reward.weights()
+        ratio = weights[chosen.known] / weights[chosen.unknown]
+        assert 0.5 <= ratio <= 2.0, (seed, weights)
+        assert weights["coffee"] < 1.0, (seed, weights)  # irrelevant, as the authors' pushes left it
+        assert np.isfinite(list(weights.values())).all()
