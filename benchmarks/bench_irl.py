@@ -18,7 +18,8 @@ from ferlctl.evaluate.rewards import demo_distance, reward_accuracy
 from ferlctl.evaluate.testset import make_testset
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.reward.demos import Demos, resample
-from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl, write_irl_reward
+from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl, write_irl_rewards
+from ferlctl.reward.terms import read_reward
 from ferlctl.scene import load_scene
 from ferlctl.simulate.corrections import TASKS
 from ferlctl.simulate.demos import demonstrate
@@ -46,7 +47,7 @@ def run() -> None:
         result = deep_maxent_irl(demos, ["table", "coffee"], model=model, options=IrlOptions(maxent=maxent))
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         with tempfile.TemporaryDirectory() as tmp:
-            reward = write_irl_reward(Path(tmp) / "reward", result, {"stage": "benchmark"})
+            reward = read_reward(write_irl_rewards(Path(tmp) / "reward", [result], {"stage": "benchmark"})[0])
             mse = reward_accuracy(reward, truth, states, layout)
             distance = demo_distance(reward, demos, model=model)
         print(f"{label:<36}{wall:>8.1f}{cpu:>8.1f}{mse:>12.4f}{distance:>13.3f}")

@@ -220,6 +220,8 @@ def _directory_kind(path: Path) -> str | None:
     entries = list(path.iterdir())
     if entries and all(e.name.startswith("seed-") and (e / "feature.json").is_file() for e in entries):
         return "ferlctl.ensemble"
+    if entries and all(e.name.startswith("seed-") and (e / "REWARD.json").is_file() for e in entries):
+        return _directory_kind(entries[0])  # one reward per seed: the kind of its members
     return "ferlctl.empty" if not entries else None
 
 

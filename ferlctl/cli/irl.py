@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -13,7 +14,7 @@ from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.reward.demos import Demos
+    from ferlctl.reward.irl import Run
 
 DemosArgument = Annotated[
     Path, typer.Argument(metavar="DEMOS", help="Demonstrations from `ferlctl ingest --kind demos`.")
@@ -22,30 +23,54 @@ KnownOption = Annotated[
     list[str] | None, typer.Option("--known", metavar="NAME", help="A known feature (ground truth); repeat.")
 ]
 CountOption = Annotated[
-    int | None, typer.Option("--demos", metavar="N", help="Use N demonstrations drawn with the seed (default: all).")
+    int | None, typer.Option("--demos", metavar="N", help="Use N demonstrations drawn with each seed (default: all).")
 ]
-SeedOption = Annotated[int, typer.Option(metavar="SEED", help="Seed of the demo draw, pair order and samples.")]
+SeedsOption = Annotated[
+    str,
+    typer.Option(
+        "--seeds", metavar="SEEDS", help="Seed(s) of the demo draw, init, pair order and samples: 0, 0,3,5 or 0-9."
+    ),
+]
+StrataOption = Annotated[
+    Path | None,
+    typer.Option(
+        metavar="CSV", help="demo,group per demonstration: draw --demos N in equal shares per group (the authors')."
+    ),
+]
 IterationsOption = Annotated[int, typer.Option(metavar="N", help="MaxEnt iterations (the authors': 50).")]
 SamplesOption = Annotated[int, typer.Option(metavar="N", help="Induced trajectories per start-goal pair.")]
 
 
-def _demos(path: Path, scene: Path | None, count: int | None, seed: int) -> tuple[RobotModel, Demos]:
+def _runs(
+    path: Path, scene: Path | None, count: int | None, seeds: str, strata: Path | None
+) -> tuple[RobotModel, list[Run]]:
+    """The model and one run per seed, each with its own draw of demonstrations."""
+    from ferlctl.cli.options import parse_seeds
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.reward.demos import choose_demos, read_demos
+    from ferlctl.reward.demos import choose_demos, read_demos, read_strata
+    from ferlctl.reward.irl import Run
     from ferlctl.scene import load_scene
 
     model = RobotModel.load(None, None)
     demos = read_demos(path, model, objects=load_scene(scene).objects if scene else None)
-    return model, choose_demos(demos, count, seed=seed)
+    groups = read_strata(strata, demos) if strata else None
+    return model, [Run(s, choose_demos(demos, count, seed=s, strata=groups)) for s in parse_seeds(seeds)]
+
+
+def _inputs(*paths: Path | None) -> list[Path]:
+    return [p for p in paths if p is not None]
 
 
 def irl(
     demos: DemosArgument,
-    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="REWARD_DIR to write.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="DIR", help="REWARD_DIR to write (several seeds: seed-<s>/ each).")
+    ],
     known: KnownOption = None,
     scene: SceneOption = None,
     count: CountOption = None,
-    seed: SeedOption = 0,
+    seeds: SeedsOption = "0",
+    strata: StrataOption = None,
     iterations: IterationsOption = 50,
     samples: SamplesOption = 1,
     force: ForceOption = False,
@@ -54,51 +79,71 @@ def irl(
     recorded = parameters(locals(), exclude=("demos", "force"))
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
-    from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl, write_irl_reward
+    from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl_runs, write_irl_rewards
     from ferlctl.runtime import set_threads
 
-    options = IrlOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples, seed=seed))
-    claim(output, "ferlctl.reward", [demos, scene], force=force)
+    options = IrlOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples))
+    claim(output, "ferlctl.reward", _inputs(demos, scene, strata), force=force)
     set_threads(1)
-    model, chosen = _demos(demos, scene, count, seed)
-    with display.progress_bar("ME-IRL") as bar:
-        result = deep_maxent_irl(chosen, known or [], model=model, options=options, progress=bar)
-    write_irl_reward(output, result, provenance("irl", [p for p in (demos, scene) if p], recorded))
+    model, runs = _runs(demos, scene, count, seeds, strata)
+    with display.progress_bar(f"ME-IRL, {len(runs)} run(s)") as bar:
+        results = deep_maxent_irl_runs(runs, known or [], model=model, options=options, progress=bar)
+    record = provenance("irl", _inputs(demos, scene, strata), recorded)
+    written = write_irl_rewards(output, results, record)
+    losses = "; ".join(f"seed {r.seed} {r.losses[0]:.4g} -> {r.losses[-1]:.4g}" for r in results)
     display.out.print(
-        f"{output}: ME-IRL reward from {len(result.demos)} demonstrations, loss {result.losses[0]:.4g} -> "
-        f"{result.losses[-1]:.4g}; plan with `ferlctl plan {output}/REWARD.json`"
+        f"{output}: ME-IRL reward(s) from {len(results[0].demos)} demonstrations each, loss {losses}; "
+        f"plan with `ferlctl plan {written[0]}`"
     )
 
 
 def learn_reward(
     demos: DemosArgument,
-    output: OutputFile,
+    output: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--output", metavar="FILE", help="REWARD.json to write (several seeds: a folder of seed-<s>/)."
+        ),
+    ],
     feature: Annotated[
         list[str], typer.Option(metavar="NAME|DIR", help="A feature to weigh: a ground truth or a FEATURE_DIR; repeat.")
     ],
     scene: SceneOption = None,
     count: CountOption = None,
-    seed: SeedOption = 0,
+    seeds: SeedsOption = "0",
+    strata: StrataOption = None,
     iterations: IterationsOption = 50,
     samples: SamplesOption = 1,
     force: ForceOption = False,
 ) -> None:
     """FERL's divide and conquer: features fixed, only the weights theta learned by MaxEnt IRL."""
+    recorded = parameters(locals(), exclude=("demos", "force"))
+    from ferlctl.artefacts import provenance
     from ferlctl.cli import display
     from ferlctl.reward.irl import MaxEntOptions
-    from ferlctl.reward.learn_weights import WeightOptions, learn_weights
-    from ferlctl.reward.terms import write_reward
+    from ferlctl.reward.learn_weights import WeightOptions, learn_weights_runs
+    from ferlctl.reward.terms import write_rewards
     from ferlctl.runtime import set_threads
 
-    options = WeightOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples, seed=seed))
-    claim(output, "ferlctl.reward", [demos, scene, *(Path(f) for f in feature if Path(f).exists())], force=force)
+    options = WeightOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples))
+    folders = [Path(f) for f in feature if Path(f).exists()]
+    claim(output, "ferlctl.reward", [*_inputs(demos, scene, strata), *folders], force=force)
     set_threads(1)
-    model, chosen = _demos(demos, scene, count, seed)
-    with display.progress_bar("learning weights") as bar:
-        learned = learn_weights(chosen, feature, model=model, options=options, progress=bar)
-    write_reward(output, learned.reward)
-    weights = ", ".join(f"{n} {w:.3g}" for n, w in learned.reward.weights().items())
-    display.out.print(f"{output}: weights {weights}")
+    model, runs = _runs(demos, scene, count, seeds, strata)
+    with display.progress_bar(f"learning weights, {len(runs)} run(s)") as bar:
+        learned = learn_weights_runs(runs, feature, model=model, options=options, progress=bar)
+    inputs = [*_inputs(demos, scene, strata), *folders]
+    rewards = {
+        run.seed: replace(
+            result.reward,
+            provenance=provenance("learn-reward", inputs, {**result.reward.provenance["parameters"], **recorded}),
+        )
+        for run, result in zip(runs, learned, strict=True)
+    }
+    write_rewards(output, rewards)
+    for seed, reward in rewards.items():
+        weights = ", ".join(f"{n} {w:.3g}" for n, w in reward.weights().items())
+        display.out.print(f"{output}: seed {seed}: weights {weights}")
 
 
 def evaluate_reward(

@@ -7,13 +7,16 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from ferlctl.errors import UsageError
 from ferlctl.features.options import DEFAULT_CANDIDATES
 from ferlctl.recordings.options import FieldSpec
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 #: Library parameter names whose flag is not ``--<name with dashes>``.
 FLAG_OF = {"fmt": "--format", "count": "-n", "repeat": "--equivalence-repeat", "pairs_file": "--pairs"}
@@ -133,7 +136,7 @@ ForceOption = Annotated[
 ]
 
 
-def claim(output: Path, kind: str, inputs: list[Path | None], *, force: bool = False) -> None:
+def claim(output: Path, kind: str, inputs: Sequence[Path | None], *, force: bool = False) -> None:
     """Refuse an output that would destroy an input or the user's files; say what it replaces."""
     from ferlctl.artefacts import claim_output
     from ferlctl.cli import display

@@ -171,6 +171,7 @@ class Planner:
         problem: Problem | None = None,
         dtype: torch.dtype = torch.float32,
         modules: Mapping[str, torch.nn.Module] | None = None,
+        members: int | None = None,
     ) -> None:
         self.problem = problem or Problem()
         self.reward = reward
@@ -179,7 +180,8 @@ class Planner:
         self.layout = self.builder.layout
         self.dtype = dtype
         # modules: in-memory state modules by term name, e.g. an IRL network in training
-        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules)
+        # members: a grouped cost, one reward per run planned in one batch (``plan(..., groups=)``)
+        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules, members=members)
         self.term_names = [t.name for t in reward.terms]
         computed = self.cost.state_names + self.cost.path_names
         self._score_order = [computed.index(name) for name in self.term_names]
@@ -200,13 +202,14 @@ class Planner:
 
     # ---- the problem ---- #
 
-    def objective(self, knots: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots."""
-        cost, penalty, _, _ = self._parts(knots, self.problem.penalty)
+    def objective(self, knots: torch.Tensor, groups: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
+        ``groups`` (P,) picks each problem's member of a grouped cost (see :meth:`plan`)."""
+        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, groups)
         return cost, penalty
 
     def _parts(
-        self, knots: torch.Tensor, weight: float
+        self, knots: torch.Tensor, weight: float, groups: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
         p, k, j = knots.shape
@@ -217,8 +220,10 @@ class Planner:
         states = self.builder(points.reshape(-1, j), self.objects).reshape(p, len(self.mix), -1)
         if self.cost.state_names:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
-            values = self.cost.features(feature_states).reshape(p, k - 1, self.problem.interpolation, -1)
-            weighted = values.mean(2) * self.cost.state_weights
+            point_groups = None if groups is None else groups.repeat_interleave(len(self.feature_rows))
+            values = self.cost.features(feature_states, point_groups).reshape(p, k - 1, self.problem.interpolation, -1)
+            weights = self.cost.weights(groups)
+            weighted = values.mean(2) * (weights if groups is None else weights.unsqueeze(1))
             learned = torch.tensor(self.cost.learned_mask)
             per_segment = weighted[..., ~learned].sum(-1) + weighted[..., learned].sum(-1).abs()
             cost = cost + (per_segment * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
@@ -256,15 +261,24 @@ class Planner:
     # ---- solving ---- #
 
     def plan(
-        self, starts: np.ndarray, goals: np.ndarray, solver: Solver | None = None, *, seed: np.ndarray | None = None
+        self,
+        starts: np.ndarray,
+        goals: np.ndarray,
+        solver: Solver | None = None,
+        *,
+        seed: np.ndarray | None = None,
+        groups: np.ndarray | None = None,
     ) -> PlanResult:
         """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
-        knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts."""
+        knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts.
+        ``groups`` (B,) plans pair b under member ``groups[b]`` of a grouped cost (several runs' rewards,
+        e.g. one IRL network per seed, solved in one batch; see :class:`ferlctl.reward.terms.RewardCost`)."""
         solver = solver or Solver()
         start, goal = self._check(starts, "starts"), self._check(goals, "goals")
         if len(start) != len(goal):
             msg = f"starts ({len(start)}) and goals ({len(goal)}) differ in number"
             raise KinematicsError(msg)
+        group = self._groups(groups, len(start))
         runs = solver.restarts + 1
         pairs, inner_count = len(start), self.problem.knots - 2
         straight = straight_line(start, goal, self.problem.knots)
@@ -277,10 +291,15 @@ class Planner:
             initial[:, 1:] += torch.as_tensor(noise, dtype=self.dtype)
         flat_start = start.repeat_interleave(runs, 0)
         flat_goal = goal.repeat_interleave(runs, 0)
+        flat_group = None if group is None else group.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
         parts = [
             self._solve(
-                flat_start[i : i + solver.chunk], flat_goal[i : i + solver.chunk], inner[i : i + solver.chunk], solver
+                flat_start[i : i + solver.chunk],
+                flat_goal[i : i + solver.chunk],
+                inner[i : i + solver.chunk],
+                solver,
+                None if flat_group is None else flat_group[i : i + solver.chunk],
             )
             for i in range(0, len(inner), solver.chunk)
         ]
@@ -289,8 +308,8 @@ class Planner:
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
-            cost, penalty = self.objective(knots)
-            straight_cost, straight_penalty = self.objective(straight)
+            cost, penalty = self.objective(knots, group)
+            straight_cost, straight_penalty = self.objective(straight, group)
             waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
             violation = self._violation(waypoints)
         return PlanResult(
@@ -316,6 +335,19 @@ class Planner:
             raise KinematicsError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 
+    def _groups(self, groups: np.ndarray | None, pairs: int) -> torch.Tensor | None:
+        if groups is None:
+            return None
+        array = np.asarray(groups)
+        members = self.cost.members
+        if array.shape != (pairs,) or not np.issubdtype(array.dtype, np.integer) or members is None:
+            msg = f"groups: expected {pairs} member indices of a grouped cost, got shape {array.shape}"
+            raise UsageError(msg)
+        if len(array) and (array.min() < 0 or array.max() >= members):
+            msg = f"groups: member indices must lie in [0, {members}), got {array.min()}..{array.max()}"
+            raise UsageError(msg)
+        return torch.as_tensor(array, dtype=torch.long)
+
     def _seed(self, seed: np.ndarray, pairs: int) -> torch.Tensor:
         array = np.asarray(seed, dtype=np.float64)
         if array.shape != (pairs, self.problem.knots, self.joints) or not np.isfinite(array).all():
@@ -334,7 +366,7 @@ class Planner:
         return torch.clamp(self.problem.table_limit - z, min=0.0).amax(1).numpy()
 
     def _solve(
-        self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver
+        self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver, group: torch.Tensor | None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         weight = self.problem.penalty
         free = self.problem.knots - 2
@@ -345,7 +377,8 @@ class Planner:
         def fun(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
             x = x.detach().to(self.dtype).requires_grad_(True)
             with torch.enable_grad():
-                cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight)
+                knots = self.knots_of(start[rows], goal[rows], x)
+                cost, penalty, points, below = self._parts(knots, weight, None if group is None else group[rows])
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
                 known = efficiency.repeat(len(rows), 1, 1)

@@ -8,6 +8,7 @@ timestamps: ``Trajectory(waypts, linspace(0, T, N)).downsample/upsample(41)``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from ferlctl.errors import FeatureError, KinematicsError, UsageError
 from ferlctl.seeding import Stream, rng
 
 if TYPE_CHECKING:
-    from pathlib import Path
+    from collections.abc import Mapping
 
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects
@@ -102,12 +103,55 @@ def _objects(traces: list[dict[str, Any]], scene: Objects, path: Path) -> Object
     return {**scene, **recorded}
 
 
-def choose_demos(demos: Demos, count: int | None, *, seed: int) -> Demos:
-    """``count`` demonstrations drawn with the seed (``Stream.demos``), in id order; None keeps all."""
+def read_strata(path: Path, demos: Demos) -> dict[int, str]:
+    """A CSV ``demo,group`` naming each demonstration's group (e.g. the authors' known / unknown / both)."""
+    import csv
+
+    try:
+        with Path(path).open(newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        msg = f"{path}: unreadable strata file ({err})"
+        raise UsageError(msg, parameter="strata") from None
+    strata: dict[int, str] = {}
+    for line, row in enumerate(rows, start=2):
+        demo, group = (row.get("demo") or "").strip(), (row.get("group") or "").strip()
+        if not demo.isdigit() or not group:
+            msg = f"{path}: line {line}: needs columns demo (an id) and group (a name)"
+            raise UsageError(msg, parameter="strata")
+        strata[int(demo)] = group
+    missing = [i for i in demos.ids if i not in strata]
+    if missing:
+        msg = f"{path}: no group for demonstration(s) {', '.join(map(str, missing[:5]))} of {demos.source}"
+        raise UsageError(msg, parameter="strata")
+    return strata
+
+
+def choose_demos(demos: Demos, count: int | None, *, seed: int, strata: Mapping[int, str] | None = None) -> Demos:
+    """``count`` demonstrations drawn with the seed (``Stream.demos``), in id order; None keeps all.
+
+    With ``strata`` (demo id -> group), the authors' structured sampling: ``count // G`` from each of the G
+    groups, the rest one at a time from randomly chosen groups that still have demonstrations left."""
     if count is None:
         return demos
     if not 1 <= count <= len(demos.ids):
         msg = f"asked for {count} demonstrations, the file holds {len(demos.ids)}"
         raise UsageError(msg, parameter="demos", value=count)
-    chosen = rng(seed, Stream.demos).choice(len(demos.ids), size=count, replace=False)
-    return demos.subset([demos.ids[i] for i in sorted(chosen)])
+    generator = rng(seed, Stream.demos)
+    if not strata:
+        chosen = generator.choice(len(demos.ids), size=count, replace=False)
+        return demos.subset([demos.ids[i] for i in sorted(chosen)])
+    groups: dict[str, list[int]] = {}
+    for demo in demos.ids:
+        groups.setdefault(strata[demo], []).append(demo)
+    pools = [list(generator.permutation(members)) for members in groups.values()]
+    share = count // len(pools)
+    if any(len(pool) < share for pool in pools):
+        msg = f"{count} demonstrations in {len(pools)} equal shares: a group holds fewer than {share}"
+        raise UsageError(msg, parameter="demos", value=count)
+    picked = [int(d) for pool in pools for d in pool[:share]]
+    rest = [pool[share:] for pool in pools]
+    while len(picked) < count:
+        open_groups = [g for g, pool in enumerate(rest) if pool]
+        picked.append(int(rest[open_groups[int(generator.integers(len(open_groups)))]].pop(0)))
+    return demos.subset(sorted(picked))

@@ -35,7 +35,7 @@ from ferlctl.features.network import NEGATIVE_SLOPE
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.progress import SILENT
-from ferlctl.reward.terms import REWARD_FILE, Reward, Term, build_cost, make_reward, make_term, write_reward
+from ferlctl.reward.terms import REWARD_FILE, Term, build_cost, make_reward, make_term, write_reward
 from ferlctl.seeding import Stream, rng
 
 if TYPE_CHECKING:
@@ -219,26 +219,68 @@ class MaxEntOptions:
         object.__setattr__(self, "sampling", Sampling(self.sampling))
 
 
+@dataclass(frozen=True)
+class Run:
+    """One run of a batch: its seed (network init, pair order, sample noise) and its demonstrations."""
+
+    seed: int
+    demos: Demos
+
+
+class GroupedCost(torch.nn.Module):
+    """Several runs' state costs as one grouped reward term: state i is costed by member ``groups[i]``,
+    so independent runs (seeds) plan in one batch while each keeps its own network."""
+
+    grouped = True
+
+    def __init__(self, members: Sequence[torch.nn.Module]) -> None:
+        super().__init__()
+        self.members = torch.nn.ModuleList(members)
+
+    def forward(self, states: torch.Tensor, groups: torch.Tensor) -> torch.Tensor:
+        """(B,) cost of states (B, D) whose members are ``groups`` (B,)."""
+        order = torch.argsort(groups, stable=True)
+        counts = torch.bincount(groups, minlength=len(self.members)).tolist()
+        pieces = torch.split(states.index_select(0, order), counts)
+        values = torch.cat([member(piece) for member, piece in zip(self.members, pieces, strict=True) if len(piece)])
+        return values[torch.argsort(order)]
+
+
 def induced(
-    planner: Planner, starts: np.ndarray, goals: np.ndarray, options: MaxEntOptions, generator: np.random.Generator
-) -> np.ndarray:
-    """(P, S, N, J) trajectories induced by the planner's current cost, S = ``options.samples`` per pair."""
-    pairs, samples = len(starts), options.samples
+    planner: Planner, runs: Sequence[Run], options: MaxEntOptions, generators: Sequence[np.random.Generator]
+) -> list[np.ndarray]:
+    """Per run, (P, S, N, J) trajectories induced by the planner's current cost, S = ``options.samples``
+    per pair; every run's pairs are planned in one batch (run r under member r of the grouped cost)."""
+    samples = options.samples
+    sizes = [len(run.demos.ids) for run in runs]
+    starts = np.concatenate([run.demos.starts for run in runs])
+    goals = np.concatenate([run.demos.goals for run in runs])
+    groups = np.repeat(np.arange(len(runs)), sizes)
     if samples == 1 or options.sampling is Sampling.noise:
-        waypoints = planner.plan(starts, goals, options.solver).waypoints
-        tiled = np.repeat(waypoints[:, None], samples, 1)
-        noise = generator.normal(0.0, options.spread, tiled[:, 1:, 1:-1].shape)
-        tiled[:, 1:, 1:-1] += noise  # sample 0 stays the optimum
-        return tiled
-    start, goal = np.repeat(starts, samples, 0), np.repeat(goals, samples, 0)
-    knots = straight_line(torch.as_tensor(start), torch.as_tensor(goal), planner.problem.knots).numpy()
-    shake = generator.normal(0.0, options.spread, (pairs, samples, *knots.shape[1:]))
-    shake[:, 0] = 0.0  # sample 0 starts from the straight line, as the authors' single sample
-    shake[:, :, [0, -1]] = 0.0
-    knots += shake.reshape(knots.shape)
-    plan = planner.plan(start, goal, replace(options.solver, restarts=0), seed=knots)
-    result: np.ndarray = plan.waypoints.reshape(pairs, samples, *plan.waypoints.shape[1:])
-    return result
+        waypoints = planner.plan(starts, goals, options.solver, groups=groups).waypoints
+        result = []
+        for part, generator in zip(np.split(waypoints, np.cumsum(sizes)[:-1]), generators, strict=True):
+            tiled = np.repeat(part[:, None], samples, 1)
+            tiled[:, 1:, 1:-1] += generator.normal(0.0, options.spread, tiled[:, 1:, 1:-1].shape)  # 0: the optimum
+            result.append(tiled)
+        return result
+    knots = []
+    for run, generator in zip(runs, generators, strict=True):
+        start, goal = np.repeat(run.demos.starts, samples, 0), np.repeat(run.demos.goals, samples, 0)
+        line = straight_line(torch.as_tensor(start), torch.as_tensor(goal), planner.problem.knots).numpy()
+        shake = generator.normal(0.0, options.spread, (len(run.demos.ids), samples, *line.shape[1:]))
+        shake[:, 0] = 0.0  # sample 0 starts from the straight line, as the authors' single sample
+        shake[:, :, [0, -1]] = 0.0
+        knots.append(line + shake.reshape(line.shape))
+    plan = planner.plan(
+        np.repeat(starts, samples, 0),
+        np.repeat(goals, samples, 0),
+        replace(options.solver, restarts=0),
+        seed=np.concatenate(knots),
+        groups=np.repeat(groups, samples),
+    )
+    flat = plan.waypoints.reshape(len(starts), samples, *plan.waypoints.shape[1:])
+    return list(np.split(flat, np.cumsum(sizes)[:-1]))
 
 
 def states_of(builder: RawStateBuilder, objects: Objects, waypoints: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
@@ -248,25 +290,38 @@ def states_of(builder: RawStateBuilder, objects: Objects, waypoints: np.ndarray,
     return torch.as_tensor(flat, dtype=dtype).reshape(*waypoints.shape[:-1], -1)
 
 
+def shared_objects(runs: Sequence[Run]) -> Objects:
+    """The scene every run's demonstrations share (a batch plans in one scene)."""
+    if not runs:
+        raise UsageError("no runs to train", parameter="seeds")
+    objects = runs[0].demos.objects
+    if any(run.demos.objects != objects for run in runs[1:]):
+        raise UsageError("runs of one batch must share their scene's objects", parameter="demos")
+    return objects
+
+
 def maxent_loop(
     planner: Planner,
-    demos: Demos,
+    runs: Sequence[Run],
     options: MaxEntOptions,
-    update: Callable[[int, torch.Tensor], float],
+    update: Callable[[int, int, torch.Tensor], float],
     progress: Progress,
     label: str,
     after: Callable[[], None] | None = None,
-) -> list[float]:
-    """Each iteration plans the induced samples of every pair under the planner's current cost, then calls
-    ``update(pair, induced states (S, N, D))`` once per pair in shuffled order (and ``after()``); returns
-    the mean loss per iteration."""
-    generator = rng(options.seed, Stream.irl)
-    losses = []
+) -> list[list[float]]:
+    """Each iteration plans the induced samples of every run's pairs under the planner's current (grouped)
+    cost, then calls ``update(run, pair, induced states (S, N, D))`` once per pair, in each run's own
+    shuffled order (and ``after()``); returns each run's mean loss per iteration. Runs never interact:
+    each has its own generator (``Stream.irl`` of its seed), parameters and optimiser."""
+    generators = [rng(run.seed, Stream.irl) for run in runs]
+    objects = shared_objects(runs)
+    losses: list[list[float]] = [[] for _ in runs]
     progress.start(label, options.iterations)
     for _ in range(options.iterations):
-        samples = induced(planner, demos.starts, demos.goals, options, generator)
-        states = states_of(planner.builder, demos.objects, samples, planner.dtype)
-        losses.append(float(np.mean([update(int(j), states[j]) for j in generator.permutation(len(samples))])))
+        samples = induced(planner, runs, options, generators)
+        for r, (sampled, generator) in enumerate(zip(samples, generators, strict=True)):
+            states = states_of(planner.builder, objects, sampled, planner.dtype)
+            losses[r].append(float(np.mean([update(r, int(j), states[j]) for j in generator.permutation(len(states))])))
         if after is not None:
             after()
         progress.advance()
@@ -312,6 +367,7 @@ class IrlResult:
     normaliser: tuple[float, float]
     losses: list[float]
     demos: list[int]
+    seed: int
 
 
 def deep_maxent_irl(
@@ -324,31 +380,70 @@ def deep_maxent_irl(
 ) -> IrlResult:
     """Learn an IRL cost from demonstrations (each its own start-goal pair) in their scene."""
     options = options or IrlOptions()
-    builder = RawStateBuilder(model, list(demos.objects))
+    return deep_maxent_irl_runs(
+        [Run(options.maxent.seed, demos)], known, model=model, options=options, progress=progress
+    )[0]
+
+
+def deep_maxent_irl_runs(
+    runs: Sequence[Run],
+    known: Sequence[str],
+    *,
+    model: RobotModel,
+    options: IrlOptions | None = None,
+    progress: Progress = SILENT,
+) -> list[IrlResult]:
+    """Independent IRL runs (one network per seed and its demonstrations) trained side by side: their
+    induced trajectories are planned in one batch, each under its own network (``options.maxent.seed``
+    is unused; every run's seed is its own). A run gives the same network as when trained alone."""
+    options = options or IrlOptions()
+    objects = shared_objects(runs)
+    builder = RawStateBuilder(model, list(objects))
     terms = known_terms(known)
     columns = builder.layout.select(list(options.subspace))
-    network = IrlNetwork.initial(
-        columns, terms, layers=options.layers, units=options.units, seed=options.maxent.seed, dtype=torch.float32
-    )
-    cost = IrlCost(network, builder.layout)
+    costs = [
+        IrlCost(
+            IrlNetwork.initial(
+                columns, terms, layers=options.layers, units=options.units, seed=run.seed, dtype=torch.float32
+            ),
+            builder.layout,
+        )
+        for run in runs
+    ]
     term = Term(IRL_TERM, "irl", 1.0, 1.0)
-    planner = Planner(make_reward([term]), demos.objects, model=model, modules={IRL_TERM: cost})
-    demo_states = states_of(builder, demos.objects, demos.waypoints, planner.dtype)
-    optimiser = torch.optim.Adam(network.parameters(), lr=options.lr, weight_decay=options.weight_decay)
+    planner = Planner(
+        make_reward([term]), objects, model=model, modules={IRL_TERM: GroupedCost(costs)}, members=len(runs)
+    )
+    demo_states = [states_of(builder, objects, run.demos.waypoints, planner.dtype) for run in runs]
+    optimisers = [
+        torch.optim.Adam(cost.network.parameters(), lr=options.lr, weight_decay=options.weight_decay) for cost in costs
+    ]
 
-    def update(pair: int, sampled: torch.Tensor) -> float:
-        return maxent_step(cost, optimiser, demo_states[pair], sampled)
+    def update(run: int, pair: int, sampled: torch.Tensor) -> float:
+        return maxent_step(costs[run], optimisers[run], demo_states[run][pair], sampled)
 
-    losses = maxent_loop(planner, demos, options.maxent, update, progress, "IRL iterations")
-    with torch.no_grad():
-        values = cost(demo_states.reshape(-1, demo_states.shape[-1]))
-    return IrlResult(network, (float(values.min()), float(values.max())), losses, list(demos.ids))
+    losses = maxent_loop(planner, runs, options.maxent, update, progress, "IRL iterations")
+    results = []
+    for run, cost, states, loss in zip(runs, costs, demo_states, losses, strict=True):
+        with torch.no_grad():
+            values = cost(states.reshape(-1, states.shape[-1]))
+        normaliser = (float(values.min()), float(values.max()))
+        results.append(IrlResult(cost.network, normaliser, loss, list(run.demos.ids), run.seed))
+    return results
 
 
-def write_irl_reward(directory: Path, result: IrlResult, record: dict[str, Any]) -> Reward:
-    """A reward folder: REWARD.json with one ``irl`` term (weight 1) and the IRL folder ``irl/`` beside it."""
+def write_irl_rewards(directory: Path, results: Sequence[IrlResult], record: dict[str, Any]) -> list[Path]:
+    """One run: a REWARD_DIR (REWARD.json with one ``irl`` term, weight 1, and the IRL folder ``irl/``);
+    several: a folder of ``seed-<s>/`` REWARD_DIRs. Atomic; returns the REWARD.json paths."""
+    directory = Path(directory)
+    folders = {r.seed: Path() if len(results) == 1 else Path(f"seed-{r.seed}") for r in results}
     with atomic_directory(directory) as tmp:
-        write_irl(tmp / IRL_TERM, result.network, result.normaliser, {**record, "demos": result.demos})
-        reward = make_reward([Term(IRL_TERM, "irl", 1.0, 1.0, path=tmp / IRL_TERM)], record)
-        write_reward(tmp / REWARD_FILE, reward)
-    return replace(reward, terms=(replace(reward.terms[0], path=Path(directory) / IRL_TERM),))
+        for result in results:
+            folder = tmp / folders[result.seed]
+            write_irl(folder / IRL_TERM, result.network, result.normaliser, {**record, "demos": result.demos})
+            own = {**record, "seed": result.seed, "demos": result.demos}
+            reward = make_reward([Term(IRL_TERM, "irl", 1.0, 1.0, path=folder / IRL_TERM)], own)
+            for entry in reward.provenance["inputs"]:  # name the folder where it will be, not the staging one
+                entry["path"] = str(directory / folders[result.seed] / IRL_TERM)
+            write_reward(folder / REWARD_FILE, reward)
+    return [directory / folders[r.seed] / REWARD_FILE for r in results]

@@ -20,7 +20,7 @@ import torch
 from ferlctl.errors import UsageError
 from ferlctl.planning.optimizer import Planner
 from ferlctl.progress import SILENT
-from ferlctl.reward.irl import MaxEntOptions, maxent_loop, states_of
+from ferlctl.reward.irl import MaxEntOptions, Run, maxent_loop, shared_objects, states_of
 from ferlctl.reward.terms import EFFICIENCY, Reward, make_reward, make_term
 
 if TYPE_CHECKING:
@@ -66,36 +66,59 @@ def learn_weights(
 ) -> LearnedWeights:
     """Learn theta of fixed features (ground-truth names or feature folders) from demonstrations."""
     options = options or WeightOptions()
+    runs = [Run(options.maxent.seed, demos)]
+    return learn_weights_runs(runs, features, model=model, options=options, progress=progress)[0]
+
+
+def learn_weights_runs(
+    runs: Sequence[Run],
+    features: Sequence[str | Path],
+    *,
+    model: RobotModel,
+    options: WeightOptions | None = None,
+    progress: Progress = SILENT,
+) -> list[LearnedWeights]:
+    """Independent runs (seeds, each with its demonstrations) of :func:`learn_weights`, planned in one batch
+    with one theta per run; a run gives the same theta as when learned alone."""
+    options = options or WeightOptions()
     terms = [make_term(str(f), options.initial) for f in features]
     if not terms or any(t.kind == EFFICIENCY for t in terms):
         raise UsageError("name state features (not efficiency) to weigh", parameter="features", value=list(features))
-    planner = Planner(make_reward(terms), demos.objects, model=model)
-    theta = torch.nn.Parameter(planner.cost.state_weights.clone())
-    optimiser = torch.optim.Adam([theta], lr=options.lr)
+    objects = shared_objects(runs)
+    planner = Planner(make_reward(terms), objects, model=model, members=len(runs))
+    thetas = [torch.nn.Parameter(planner.cost.state_weights.clone()) for _ in runs]
+    optimisers = [torch.optim.Adam([theta], lr=options.lr) for theta in thetas]
+    demo_sums = []
     with torch.no_grad():
-        demo_states = states_of(planner.builder, demos.objects, demos.waypoints, planner.dtype)
-        demo_sums = planner.cost.features(demo_states.reshape(-1, demo_states.shape[-1]))
-        demo_sums = demo_sums.reshape(*demo_states.shape[:2], -1).sum(1)
-    history: list[np.ndarray] = []
+        for run in runs:
+            states = states_of(planner.builder, objects, run.demos.waypoints, planner.dtype)
+            sums = planner.cost.features(states.reshape(-1, states.shape[-1]))
+            demo_sums.append(sums.reshape(*states.shape[:2], -1).sum(1))
+    histories: list[list[np.ndarray]] = [[] for _ in runs]
 
-    def update(pair: int, sampled: torch.Tensor) -> float:
+    def update(run: int, pair: int, sampled: torch.Tensor) -> float:
+        theta = thetas[run]
         with torch.no_grad():
             sums = planner.cost.features(sampled.reshape(-1, sampled.shape[-1]))
-            gap = demo_sums[pair] - sums.reshape(*sampled.shape[:2], -1).sum(1).mean(0)
+            gap = demo_sums[run][pair] - sums.reshape(*sampled.shape[:2], -1).sum(1).mean(0)
         loss = theta @ gap
-        optimiser.zero_grad()
+        optimisers[run].zero_grad()
         loss.backward()  # type: ignore[no-untyped-call]
-        optimiser.step()
+        optimisers[run].step()
         with torch.no_grad():
             theta.clamp_(min=0.0)
-            planner.cost.state_weights.copy_(theta)  # the planner's next induced samples use the new theta
+            planner.cost.member_weights[run].copy_(theta)  # this run's next induced samples use its new theta
         return float(loss.detach())
 
     def record() -> None:
-        history.append(theta.detach().numpy().astype(np.float64).copy())
+        for history, theta in zip(histories, thetas, strict=True):
+            history.append(theta.detach().numpy().astype(np.float64).copy())
 
-    losses = maxent_loop(planner, demos, options.maxent, update, progress, "reward iterations", record)
-    weights = theta.detach().numpy().astype(np.float64)
-    learned = [replace(t, weight=float(w)) for t, w in zip(terms, weights, strict=True)]
-    reward = make_reward(learned, {"stage": "learn-reward", "demos": list(demos.ids), "lr": options.lr})
-    return LearnedWeights(reward, np.asarray(history), losses)
+    losses = maxent_loop(planner, runs, options.maxent, update, progress, "reward iterations", record)
+    results = []
+    for run, theta, history, loss in zip(runs, thetas, histories, losses, strict=True):
+        weights = theta.detach().numpy().astype(np.float64)
+        learned = [replace(t, weight=float(w)) for t, w in zip(terms, weights, strict=True)]
+        parameters = {"stage": "learn-reward", "demos": list(run.demos.ids), "lr": options.lr, "seed": run.seed}
+        results.append(LearnedWeights(make_reward(learned, parameters), np.asarray(history), loss))
+    return results

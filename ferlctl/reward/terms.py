@@ -204,6 +204,43 @@ def write_reward(path: Path, reward: Reward) -> None:
     write_json(path, reward_document(reward, Path(path).parent))
 
 
+def write_rewards(output: Path, rewards: Mapping[int, Reward]) -> None:
+    """One seed's reward as the file ``output``; several as ``output/seed-<s>/REWARD.json``, atomically."""
+    from ferlctl.artefacts import atomic_directory
+
+    if len(rewards) == 1:
+        write_reward(output, next(iter(rewards.values())))
+        return
+    with atomic_directory(output) as tmp:  # a sibling of output: relative feature paths stay right
+        for seed, reward in rewards.items():
+            (tmp / f"seed-{seed}").mkdir()
+            write_reward(tmp / f"seed-{seed}" / REWARD_FILE, reward)
+
+
+def seed_members(path: Path) -> list[Path]:
+    """The ``seed-<s>/`` folders of a folder of runs, by seed (empty if ``path`` holds none)."""
+
+    def by_seed(member: Path) -> tuple[int, str]:
+        suffix = member.name[len("seed-") :]
+        return (int(suffix), "") if suffix.isdigit() else (1 << 30, suffix)
+
+    return sorted((p for p in Path(path).glob("seed-*") if (p / REWARD_FILE).is_file()), key=by_seed)
+
+
+def reward_files(path: Path) -> list[Path]:
+    """The REWARD.json files a path names: the file itself, a REWARD_DIR's, or every seed's of a folder of runs."""
+    path = Path(path)
+    if path.is_dir():
+        if (path / REWARD_FILE).is_file():
+            return [path / REWARD_FILE]
+        members = seed_members(path)
+        if not members:
+            msg = f"{path}: neither a REWARD_DIR nor a folder of seed-<s>/ rewards"
+            raise ArtefactError(msg)
+        return [m / REWARD_FILE for m in members]
+    return [path]
+
+
 def read_reward(path: Path) -> Reward:
     """Read and validate REWARD.json; relative feature folders resolve against the file's folder."""
     path = Path(path)
@@ -296,6 +333,10 @@ class RewardCost(torch.nn.Module):
     ``features(s)`` is (B, K) of phi_k(s) / range_k in ``state_names`` order; ``forward(s)`` is
     ``features(s) @ state_weights``. ``path_weights`` holds theta / range of efficiency terms
     (``path_names``), applied to squared joint steps by the planner and the scorer.
+
+    A grouped cost (``members`` = G) holds G rewards of one shape, so G independent runs (seeds) plan in
+    one batch: ``member_weights`` (G, K) gives each member its own theta, and a given module with
+    ``grouped = True`` is called as ``module(states, groups)`` with each state's member index.
     """
 
     def __init__(
@@ -305,9 +346,11 @@ class RewardCost(torch.nn.Module):
         *,
         dtype: torch.dtype = torch.float32,
         modules: Mapping[str, torch.nn.Module] | None = None,
+        members: int | None = None,
     ) -> None:
         super().__init__()
         self.layout = layout
+        self.members = members
         self._given = dict(modules or {})
         state = [t for t in reward.terms if t.kind != EFFICIENCY]
         path = [t for t in reward.terms if t.kind == EFFICIENCY]
@@ -319,6 +362,8 @@ class RewardCost(torch.nn.Module):
         self.register_buffer("state_weights", torch.tensor([t.weight for t in state], dtype=dtype))
         self.register_buffer("path_weights", torch.tensor([t.weight / t.range for t in path], dtype=dtype))
         self.register_buffer("scales", torch.tensor([1.0 / t.range for t in state], dtype=dtype))
+        self.member_weights: torch.Tensor
+        self.register_buffer("member_weights", self.state_weights.repeat(members or 0, 1))
         #: Which state terms are learned (the authors' planner takes |sum of their costs| per segment).
         self.learned_mask = [t.kind in ("feature", "ensemble") for t in state]
         self._functions: list[Callable[[torch.Tensor], torch.Tensor]] = []
@@ -382,16 +427,35 @@ class RewardCost(torch.nn.Module):
                 msg = f"{where}: ground truth {feature!r} cannot run on the scene's states ({err})"
                 raise ArtefactError(msg) from None
 
-    def features(self, states: torch.Tensor) -> torch.Tensor:
-        """(B, K) range-normalised state features."""
+    def features(self, states: torch.Tensor, groups: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, K) range-normalised state features (``groups``: each state's member of a grouped cost)."""
         if not self._functions:
             return states.new_zeros(states.shape[0], 0)
-        values = torch.stack([f(states) for f in self._functions], 1)
+        values = torch.stack([self._call(f, states, groups) for f in self._functions], 1)
         return values.to(self.scales.dtype) * self.scales
 
-    def forward(self, states: torch.Tensor) -> torch.Tensor:
+    def _call(
+        self, function: Callable[..., torch.Tensor], states: torch.Tensor, groups: torch.Tensor | None
+    ) -> torch.Tensor:
+        if not getattr(function, "grouped", False):
+            return function(states)
+        if groups is None:
+            raise UsageError("a grouped reward term needs each state's member index", parameter="groups")
+        return function(states, groups)
+
+    def weights(self, groups: torch.Tensor | None = None) -> torch.Tensor:
+        """theta (K,), or each problem's member theta (P, K) for member indices ``groups`` (P,)."""
+        if groups is None:
+            return self.state_weights
+        if self.members is None:
+            raise UsageError("member indices given to a reward that is not grouped", parameter="groups")
+        return self.member_weights[groups]
+
+    def forward(self, states: torch.Tensor, groups: torch.Tensor | None = None) -> torch.Tensor:
         """(B,) per-state cost sum_k theta_k phi_k(s) / range_k (efficiency terms excluded)."""
-        return self.features(states) @ self.state_weights
+        if groups is None:
+            return self.features(states) @ self.state_weights
+        return (self.features(states, groups) * self.weights(groups)).sum(1)
 
 
 def build_cost(
@@ -400,7 +464,9 @@ def build_cost(
     *,
     dtype: torch.dtype = torch.float32,
     modules: Mapping[str, torch.nn.Module] | None = None,
+    members: int | None = None,
 ) -> RewardCost:
     """A reward's differentiable per-state cost on raw states of ``layout`` (checks objects and columns);
-    ``modules`` gives in-memory state modules (states (B, D) -> (B,)) by term name, e.g. a network in training."""
-    return RewardCost(reward, layout, dtype=dtype, modules=modules)
+    ``modules`` gives in-memory state modules (states (B, D) -> (B,)) by term name, e.g. a network in training;
+    ``members`` makes it a grouped cost of that many runs (see :class:`RewardCost`)."""
+    return RewardCost(reward, layout, dtype=dtype, modules=modules, members=members)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +20,15 @@ from ferlctl.reward.irl import (
     IrlNetwork,
     IrlOptions,
     MaxEntOptions,
+    Run,
     deep_maxent_irl,
+    deep_maxent_irl_runs,
     known_terms,
     load_irl,
     maxent_step,
-    write_irl_reward,
+    write_irl_rewards,
 )
-from ferlctl.reward.learn_weights import WeightOptions, learn_weights
+from ferlctl.reward.learn_weights import WeightOptions, learn_weights, learn_weights_runs
 from ferlctl.reward.terms import make_reward, make_term, read_reward
 from ferlctl.scene import load_scene
 from tests.reward.demo_data import write_demos
@@ -72,7 +75,9 @@ def test_irl_writes_a_reward_the_planner_plans_under(tmp_path: Path) -> None:
     result = deep_maxent_irl(demos, ["table", "coffee"], model=MODEL, options=options)
     assert len(result.losses) == 2
     assert result.normaliser[0] < result.normaliser[1]
-    write_irl_reward(tmp_path / "irl-reward", result, {"stage": "irl"})
+    assert write_irl_rewards(tmp_path / "irl-reward", [result], {"stage": "irl"}) == [
+        tmp_path / "irl-reward" / "REWARD.json"
+    ]
     reward = read_reward(tmp_path / "irl-reward" / "REWARD.json")
     assert [t.kind for t in reward.terms] == ["irl"]
     loaded = load_irl(tmp_path / "irl-reward" / "irl")
@@ -95,6 +100,30 @@ def test_learn_reward_recovers_the_weight_ratio_of_the_demonstrator() -> None:
     weights = learned.reward.weights()
     assert learned.history.shape == (12, 2)
     assert weights["table"] / weights["laptop"] == pytest.approx(2.0, rel=0.25)
+
+
+def test_runs_trained_side_by_side_equal_runs_trained_alone() -> None:
+    demos = _planned({"table": 10, "laptop": 10}, 4, seed=3)
+    runs = [Run(0, demos.subset([0, 1])), Run(5, demos.subset([1, 2, 3]))]
+    solver = Solver(iterations=8)
+    irl = IrlOptions(units=16, maxent=MaxEntOptions(iterations=2, samples=2, solver=solver))
+    together = deep_maxent_irl_runs(runs, ["table"], model=MODEL, options=irl)
+    weights = WeightOptions(maxent=MaxEntOptions(iterations=3, solver=solver))
+    learned = learn_weights_runs(runs, ["table", "laptop"], model=MODEL, options=weights)
+    for run, network, theta in zip(runs, together, learned, strict=True):
+        alone = replace(irl, maxent=replace(irl.maxent, seed=run.seed))
+        solo = deep_maxent_irl(run.demos, ["table"], model=MODEL, options=alone)
+        assert solo.losses == network.losses
+        for mine, theirs in zip(solo.network.params, network.network.params, strict=True):
+            torch.testing.assert_close(mine, theirs, rtol=0, atol=0)
+        by_itself = learn_weights(
+            run.demos,
+            ["table", "laptop"],
+            model=MODEL,
+            options=replace(weights, maxent=replace(weights.maxent, seed=run.seed)),
+        )
+        np.testing.assert_array_equal(by_itself.history, theta.history)
+    assert together[0].losses != together[1].losses  # the runs did differ
 
 
 def test_demos_are_read_resampled_and_chosen(tmp_path: Path) -> None:
