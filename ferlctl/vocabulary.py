@@ -56,3 +56,11 @@ class Precision(StrEnum):
 
     float64 = "float64"
     float32 = "float32"
+
+
+class Behaviours(StrEnum):
+    """Which rewards ``evaluate-reward`` plans the pairs under (planning costs about 2 s per reward)."""
+
+    largest = "largest"  # per method, the rewards with the most data (the paper's 10 traces / demonstrations)
+    all = "all"
+    none = "none"

@@ -3,14 +3,16 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, parameters
-from ferlctl.vocabulary import Format
+from ferlctl.cli.options import ForceOption, SceneOption, claim, parameters
+from ferlctl.errors import UsageError
+from ferlctl.vocabulary import Behaviours, Format
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
@@ -147,58 +149,80 @@ def learn_reward(
 
 
 def evaluate_reward(
-    rewards: Annotated[list[Path], typer.Argument(metavar="REWARD", help="REWARD.json files to score.")],
+    rewards: Annotated[
+        list[Path],
+        typer.Argument(metavar="REWARD", help="REWARD.json files, REWARD_DIRs or folders of seed-<s>/ rewards."),
+    ],
     truth: Annotated[Path, typer.Option("--gt-reward", metavar="FILE", help="The ground-truth REWARD.json.")],
     testset: Annotated[Path, typer.Option(metavar="FILE", help="Test set from `ferlctl testset`.")],
-    pairs_file: Annotated[Path, typer.Option("--pairs", metavar="FILE", help="Pairs from `ferlctl pairs`.")],
-    output: OutputFile,
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="REPORT_DIR to write.")],
+    pairs_file: Annotated[
+        Path | None, typer.Option("--pairs", metavar="FILE", help="Pairs from `ferlctl pairs` (for behaviour).")
+    ] = None,
     scene: SceneOption = None,
+    behaviour: Annotated[
+        Behaviours, typer.Option(help="Which rewards to plan the pairs under: per method the most data, all, none.")
+    ] = Behaviours.largest,
+    plane_of: Annotated[
+        str, typer.Option(metavar="FEATURE", help="Draw the reward maps on this feature's projection.")
+    ] = "laptop",
     force: ForceOption = False,
 ) -> None:
-    """The paper's reward metrics: reward MSE on the test set, and behaviour regret of the induced plans."""
+    """The paper's reward comparison: reward MSE against the amount of data, behaviour regret, reward maps."""
     recorded = parameters(locals(), exclude=("rewards", "force"))
-    from ferlctl.artefacts import provenance, write_json
+    from ferlctl.artefacts import atomic_directory, provenance
     from ferlctl.cli import display
-    from ferlctl.evaluate.rewards import behaviour_accuracy, reward_accuracy
+    from ferlctl.evaluate.reward_report import build_reward_page
+    from ferlctl.evaluate.rewards import study_rewards
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.kinematics.states import read_states
     from ferlctl.planning.pairs import read_pairs
-    from ferlctl.reward.terms import read_reward
+    from ferlctl.reward.terms import read_reward, reward_files
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
+    if behaviour is not Behaviours.none and pairs_file is None:
+        raise UsageError("planning the rewards needs start-goal pairs", parameter="pairs_file")
+    files = [f for path in rewards for f in reward_files(path)]
     claim(output, "ferlctl.reward-report", [*rewards, truth, testset, pairs_file, scene], force=force)
     set_threads(1)
     states, gt = read_states(testset, "test set"), read_reward(truth)
-    loaded = {str(p): read_reward(p) for p in rewards}
-    accuracy = {name: reward_accuracy(r, gt, states.x, states.layout) for name, r in loaded.items()}
+    loaded = {f: read_reward(f) for f in files}
+    pairs = read_pairs(pairs_file) if pairs_file is not None and behaviour is not Behaviours.none else None
     objects = load_scene(scene).objects if scene else {}
-    with display.progress_bar("planning") as bar:
-        bar.start("", 1)
-        behaviour = behaviour_accuracy(loaded, gt, objects, read_pairs(pairs_file), model=RobotModel.load(None, None))
-        bar.advance(1)
-    summaries = {name: b.summary() for name, b in behaviour.items()}
-    document = {
-        "schema": "ferlctl.reward-report",
-        "reward_mse": accuracy,
-        "behaviour": summaries,
-        "regret": "(ground-truth cost of the plan - best found) / (straight line - best found), per pair",
-        "provenance": provenance("evaluate-reward", [*rewards, truth, testset, pairs_file], recorded),
-    }
-    write_json(output, document)
-    display.table(
-        f"{output}: rewards against {truth}",
-        ("reward", "reward MSE", "mean regret", "pairs counted", "table held"),
-        (
-            (
-                name,
-                f"{accuracy[name]:.4f}" if name in accuracy else "-",
-                f"{s['regret_mean']:.3f}" if s["regret_mean"] is not None else "-",
-                f"{s['pairs_counted']}/{s['pairs']}",
-                str(s["table_held"]),
+    with display.progress_bar("evaluating rewards") as bar:
+        study = study_rewards(
+            loaded,
+            gt,
+            states.x,
+            states.layout,
+            objects,
+            pairs,
+            model=RobotModel.load(None, None),
+            behaviours=behaviour,
+            progress=bar,
+        )
+    inputs = [*files, truth, testset, *(p for p in (pairs_file, scene) if p is not None)]
+    study.document["provenance"] = provenance("evaluate-reward", inputs, recorded)
+    page = build_reward_page(study, states, plane_of)
+    with atomic_directory(output) as tmp:
+        (tmp / "report.json").write_text(json.dumps(study.document, indent=2, sort_keys=True) + "\n")
+        (tmp / "report.html").write_text(page)
+    rows = []
+    for method, entry in study.document["methods"].items():
+        regret = entry["behaviour"]["regret"]["mean"] if entry["behaviour"] else None
+        for amount, mse in entry["mse"].items():
+            rows.append(
+                (
+                    method,
+                    amount,
+                    str(mse["n"]),
+                    f"{mse['mean']:.4f} ± {mse['sem']:.4f}",
+                    f"{regret:.3f}" if regret is not None else "-",
+                )
             )
-            for name, s in summaries.items()
-        ),
+    display.table(
+        f"{output}: {len(files)} reward(s) against {truth}", ("method", "N", "seeds", "reward MSE", "mean regret"), rows
     )
 
 

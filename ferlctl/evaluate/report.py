@@ -484,6 +484,57 @@ def _curve_section(page: Page) -> str:
     )
 
 
+def page_shell(title: str, body: str, figures: int) -> str:
+    """A self-contained page around ``body``: a strict content security policy (no network), the shared
+    style, and error, blocked-resource and figure-load flags on <body> for the browser tests."""
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy"
+ content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
+<title>{html.escape(title)}</title>
+<script>
+var errors = 0, blocked = 0;
+window.addEventListener("error", function () {{
+  errors += 1;
+  if (document.body) document.body.setAttribute("data-errors", String(errors));
+}}, true);
+document.addEventListener("securitypolicyviolation", function () {{
+  blocked += 1;
+  if (document.body) document.body.setAttribute("data-blocked", String(blocked));
+}});
+</script>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 1.5rem auto; padding: 0 1rem; color: #222; max-width: 1320px; }}
+h2 {{ margin-top: 2rem; border-bottom: 1px solid #ddd; }}
+.scroll {{ overflow-x: auto; }}
+table {{ border-collapse: collapse; font-size: 0.85rem; margin: 0.5rem 0 1rem; }}
+td, th {{ border: 1px solid #ccc; padding: 0.25rem 0.5rem; vertical-align: top; }}
+table.numbers td {{ text-align: right; white-space: nowrap; }} table.numbers td:first-child {{ text-align: left; }}
+table.facts td {{ text-align: left; }} code {{ white-space: nowrap; }} code.hash {{ font-size: 0.75rem; }}
+figure {{ margin: 0.5rem 0; }} .row {{ display: flex; flex-wrap: wrap; gap: 1rem; }} .row figure {{ flex: 1 1 600px; }}
+img {{ max-width: 100%; }} figcaption, .note {{ font-size: 0.9rem; color: #555; }}
+.bad {{ color: #b00020; font-weight: 600; }} .good {{ color: #1b7a1b; }}
+.tag {{ font-size: 0.75rem; background: #eef; border-radius: 3px; padding: 0 0.3rem; }}
+.warning {{ border: 2px solid #b00020; background: #fff3f3; padding: 0.5rem 1rem; margin: 1rem 0; }}
+#view3d {{ width: 100%; height: 760px; border: 1px solid #ccc; cursor: grab; touch-action: none; display: block; }}
+.controls {{ display: flex; flex-wrap: wrap; gap: 1rem; align-items: center; margin: 0.5rem 0; font-size: 0.9rem; }}
+.bar {{ display: inline-block; width: 220px; height: 14px; vertical-align: middle; border: 1px solid #999; }}
+</style></head>
+<body data-figures-expected="{figures}">
+{body}
+<script>
+window.addEventListener("load", function () {{
+  document.body.setAttribute("data-errors", String(errors));
+  document.body.setAttribute("data-blocked", String(blocked));
+  var images = Array.prototype.slice.call(document.images);
+  var ok = images.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
+  document.body.setAttribute("data-figures-loaded", String(ok));
+}});
+</script>
+</body></html>
+"""
+
+
 def render(page: Page) -> str:
     """The HTML page: a strict content security policy (no network), error and load flags on <body> for tests."""
     report = page.report
@@ -519,41 +570,7 @@ def render(page: Page) -> str:
         )
     view = json.dumps(page.view3d, separators=(",", ":")).replace("</", "<\\/")
     script = resources.files("ferlctl.evaluate").joinpath("view3d.js").read_text()
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<meta http-equiv="Content-Security-Policy"
- content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
-<title>ferlctl report: {gt}</title>
-<script>
-var errors = 0, blocked = 0;
-window.addEventListener("error", function () {{
-  errors += 1;
-  if (document.body) document.body.setAttribute("data-errors", String(errors));
-}}, true);
-document.addEventListener("securitypolicyviolation", function () {{
-  blocked += 1;
-  if (document.body) document.body.setAttribute("data-blocked", String(blocked));
-}});
-</script>
-<style>
-body {{ font-family: system-ui, sans-serif; margin: 1.5rem auto; padding: 0 1rem; color: #222; max-width: 1320px; }}
-h2 {{ margin-top: 2rem; border-bottom: 1px solid #ddd; }}
-.scroll {{ overflow-x: auto; }}
-table {{ border-collapse: collapse; font-size: 0.85rem; margin: 0.5rem 0 1rem; }}
-td, th {{ border: 1px solid #ccc; padding: 0.25rem 0.5rem; vertical-align: top; }}
-table.numbers td {{ text-align: right; white-space: nowrap; }} table.numbers td:first-child {{ text-align: left; }}
-table.facts td {{ text-align: left; }} code {{ white-space: nowrap; }} code.hash {{ font-size: 0.75rem; }}
-figure {{ margin: 0.5rem 0; }} .row {{ display: flex; flex-wrap: wrap; gap: 1rem; }} .row figure {{ flex: 1 1 600px; }}
-img {{ max-width: 100%; }} figcaption, .note {{ font-size: 0.9rem; color: #555; }}
-.bad {{ color: #b00020; font-weight: 600; }} .good {{ color: #1b7a1b; }}
-.tag {{ font-size: 0.75rem; background: #eef; border-radius: 3px; padding: 0 0.3rem; }}
-.warning {{ border: 2px solid #b00020; background: #fff3f3; padding: 0.5rem 1rem; margin: 1rem 0; }}
-#view3d {{ width: 100%; height: 760px; border: 1px solid #ccc; cursor: grab; touch-action: none; display: block; }}
-.controls {{ display: flex; flex-wrap: wrap; gap: 1rem; align-items: center; margin: 0.5rem 0; font-size: 0.9rem; }}
-.bar {{ display: inline-block; width: 220px; height: 14px; vertical-align: middle; border: 1px solid #999; }}
-</style></head>
-<body data-figures-expected="{sum(1 for _ in page.figures)}">
-<h1>Learned features vs ground truth <code>{gt}</code></h1>
+    body = f"""<h1>Learned features vs ground truth <code>{gt}</code></h1>
 <p class="note">{len(report["features"])} feature(s) on {t["states"]} test states ({above}). Learned values {clip}.
 MSE_norm = MSE / mean MSE of 10 untrained networks normalised on the same training states (1 = random, as in the
 paper). A feature must also beat the constant predictors (always 0, always the test-set mean): MSE_norm alone
@@ -605,17 +622,8 @@ band from the lowest to the highest.</figcaption></figure>
 <script>
 {script}
 </script>
-<script>
-window.addEventListener("load", function () {{
-  document.body.setAttribute("data-errors", String(errors));
-  document.body.setAttribute("data-blocked", String(blocked));
-  var images = Array.prototype.slice.call(document.images);
-  var ok = images.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
-  document.body.setAttribute("data-figures-loaded", String(ok));
-}});
-</script>
-</body></html>
 """
+    return page_shell(f"ferlctl report: {gt}", body, len(page.figures))
 
 
 def build_page(results: list[FeatureResult], truth: np.ndarray, testset: States, report: dict[str, Any]) -> str:

@@ -27,16 +27,21 @@ import numpy as np
 import torch
 
 from ferlctl.errors import EvaluationError
+from ferlctl.evaluate.metrics import aggregate
 from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.planning.pairs import ee_positions
+from ferlctl.progress import SILENT
 from ferlctl.reward.terms import build_cost
+from ferlctl.vocabulary import Behaviours
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
+    from pathlib import Path
 
     from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.planning.pairs import Pairs
+    from ferlctl.progress import Progress
     from ferlctl.reward.demos import Demos
     from ferlctl.reward.terms import Reward
     from ferlctl.scene import Objects
@@ -135,3 +140,183 @@ def demo_distance(reward: Reward, demos: Demos, *, model: RobotModel, solver: So
     induced = ee_positions(model, plan.waypoints.reshape(-1, joints))
     shown = ee_positions(model, demos.waypoints.reshape(-1, joints))
     return float(np.linalg.norm(induced - shown, axis=1).mean())
+
+
+FERL, MEIRL, FERL_DEMOS, HAND = "FERL", "ME-IRL", "FERL, weights from demonstrations", "hand-written"
+
+
+@dataclass(frozen=True)
+class Described:
+    """What a reward is in a study: its method, amount of data (traces or demonstrations) and seed."""
+
+    method: str
+    amount: int | None
+    seed: int | None
+
+
+def describe(reward: Reward) -> Described:
+    """Method, data amount and seed read from a reward's terms and provenance: an ``irl`` term is ME-IRL
+    (demonstrations it learned from); a learned feature makes it FERL (the feature's training traces)."""
+    from ferlctl.features.store import ensemble_members, load_feature
+
+    parameters = reward.provenance.get("parameters", {})
+    kinds = {t.kind for t in reward.terms}
+    if "irl" in kinds:
+        demos, seed = parameters.get("demos"), parameters.get("seed")
+        return Described(
+            MEIRL, len(demos) if isinstance(demos, list) else None, seed if isinstance(seed, int) else None
+        )
+    learned = [t for t in reward.terms if t.kind in ("feature", "ensemble") and t.path is not None]
+    if not learned:
+        return Described(HAND, None, None)
+    path = learned[0].path
+    assert path is not None
+    members = [path] if learned[0].kind == "feature" else ensemble_members(path)
+    document = load_feature(members[0]).document
+    seed = int(document["training"]["seed"]) if len(members) == 1 else None
+    method = FERL_DEMOS if reward.provenance.get("stage") == "learn-reward" else FERL
+    return Described(method, len(document["traces"]["ids"]), seed)
+
+
+@dataclass
+class Scored:
+    """One reward of a study: where it is, what it is, its reward MSE and normalised test-state costs,
+    and its behaviour when planned."""
+
+    path: Path
+    described: Described
+    mse: float
+    costs: np.ndarray
+    behaviour: Behaviour | None = None
+
+
+@dataclass
+class RewardStudy:
+    """Every scored reward, the ground truth's normalised costs and its own plans, and the report document."""
+
+    scored: list[Scored]
+    truth: np.ndarray
+    ground_truth_behaviour: Behaviour | None
+    document: dict[str, Any]
+
+
+def _planned(scored: list[Scored], which: Behaviours) -> list[Scored]:
+    if which is Behaviours.none:
+        return []
+    if which is Behaviours.all:
+        return list(scored)
+    most: dict[str, int] = {}
+    for s in scored:
+        most[s.described.method] = max(most.get(s.described.method, -1), s.described.amount or 0)
+    return [s for s in scored if (s.described.amount or 0) == most[s.described.method]]
+
+
+def study_rewards(
+    rewards: Mapping[Path, Reward],
+    truth: Reward,
+    states: np.ndarray,
+    layout: StateLayout,
+    objects: Objects,
+    pairs: Pairs | None,
+    *,
+    model: RobotModel,
+    behaviours: Behaviours = Behaviours.largest,
+    progress: Progress = SILENT,
+) -> RewardStudy:
+    """The paper's reward comparison on given rewards: reward MSE for every one, behaviour (regret) for the
+    ones ``behaviours`` picks, grouped by method and amount of data with mean and standard error over seeds."""
+    if not len(states):
+        raise EvaluationError("the test set holds no states")
+    gt_costs = min_max(state_costs(truth, states, layout))
+    progress.start("scoring rewards", len(rewards))
+    scored = []
+    for path, reward in rewards.items():
+        costs = min_max(state_costs(reward, states, layout))
+        scored.append(Scored(path, describe(reward), float(np.mean((costs - gt_costs) ** 2)), costs))
+        progress.advance()
+    planned = _planned(scored, behaviours) if pairs is not None else []
+    gt_behaviour = None
+    if planned and pairs is not None:
+        progress.start("planning", 1)
+        named = {str(s.path): rewards[s.path] for s in planned}
+        results = behaviour_accuracy(named, truth, objects, pairs, model=model)
+        for s in planned:
+            s.behaviour = results[str(s.path)]
+        gt_behaviour = results["ground truth"]
+        progress.advance()
+    return RewardStudy(scored, gt_costs, gt_behaviour, study_document(scored, gt_behaviour))
+
+
+def _summaries(scored: list[Scored]) -> dict[str, dict[str, Any]]:
+    methods: dict[str, dict[str, Any]] = {}
+    for s in sorted(scored, key=lambda s: (s.described.method, s.described.amount or 0)):
+        entry = methods.setdefault(s.described.method, {"mse": {}, "behaviour": None})
+        entry["mse"].setdefault(str(s.described.amount), []).append(s.mse)
+    for method, entry in methods.items():
+        entry["mse"] = {n: aggregate(values) for n, values in entry["mse"].items()}
+        regrets = [
+            s.behaviour.summary()["regret_mean"]
+            for s in scored
+            if s.described.method == method and s.behaviour is not None
+        ]
+        kept = [r for r in regrets if r is not None]
+        if kept:
+            amounts = {s.described.amount for s in scored if s.described.method == method and s.behaviour}
+            entry["behaviour"] = {"regret": aggregate(kept), "amounts": sorted(a or 0 for a in amounts)}
+    return methods
+
+
+def hypotheses(methods: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The paper's H4 (FERL's reward MSE below ME-IRL's at every amount; its plans better) and H5 (its
+    standard error smaller at the largest amount), checked on these numbers; empty without both methods."""
+    if FERL not in methods or MEIRL not in methods:
+        return {}
+    ferl, irl = methods[FERL]["mse"], methods[MEIRL]["mse"]
+    common = sorted((n for n in ferl if n in irl), key=lambda n: int(n) if n.isdigit() else -1)
+    if not common:
+        return {}
+    losing = [int(n) for n in common if ferl[n]["mean"] >= irl[n]["mean"]]
+    top = common[-1]
+    result: dict[str, Any] = {
+        "H4_reward_mse": {"holds": not losing, "amounts": [int(n) for n in common], "fails_at": losing},
+        "H5_standard_error": {
+            "holds": ferl[top]["sem"] < irl[top]["sem"],
+            "amount": int(top),
+            "ferl_sem": ferl[top]["sem"],
+            "meirl_sem": irl[top]["sem"],
+        },
+    }
+    fb, ib = methods[FERL]["behaviour"], methods[MEIRL]["behaviour"]
+    if fb and ib:
+        result["H4_behaviour"] = {
+            "holds": fb["regret"]["mean"] < ib["regret"]["mean"],
+            "ferl_regret": fb["regret"]["mean"],
+            "meirl_regret": ib["regret"]["mean"],
+        }
+    return result
+
+
+def study_document(scored: list[Scored], gt_behaviour: Behaviour | None) -> dict[str, Any]:
+    """report.json's numbers (provenance is added by the caller)."""
+    methods = _summaries(scored)
+    return {
+        "schema": "ferlctl.reward-report",
+        "schema_version": 2,
+        "rewards": [
+            {
+                "path": str(s.path),
+                "method": s.described.method,
+                "amount": s.described.amount,
+                "seed": s.described.seed,
+                "reward_mse": s.mse,
+                "behaviour": s.behaviour.summary() if s.behaviour is not None else None,
+            }
+            for s in scored
+        ],
+        "methods": methods,
+        "ground_truth_behaviour": gt_behaviour.summary() if gt_behaviour is not None else None,
+        "hypotheses": hypotheses(methods),
+        "reward_mse": "MSE between the min-max normalised learned and ground-truth costs over the test states",
+        "regret": "(ground-truth cost of the plan - best found) / (straight line - best found), per pair; "
+        "0 = the best plan known for the pair, 1 = no better than the straight line",
+    }

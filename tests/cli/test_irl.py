@@ -29,6 +29,10 @@ def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None
     again = run_cli("irl", demos, "--known", "table", *short, "-o", tmp_path / "irl")
     assert again.code == 0, again.stderr
     assert "replaced the existing reward" in again.stderr
+    seeds = run_cli("irl", demos, "--known", "table", *short, "--demos", "2", "--seeds", "0-2", "-o", tmp_path / "irls")
+    assert seeds.code == 0, seeds.stderr
+    members = sorted(p.name for p in (tmp_path / "irls").iterdir())
+    assert members == ["seed-0", "seed-1", "seed-2"]
     weights = run_cli(
         "learn-reward", demos, "--feature", "table", "--feature", "laptop", *short, "-o", tmp_path / "w.json"
     )
@@ -41,31 +45,40 @@ def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None
     )
     assert run_cli("testset", "--scene", SCENE, "-n", "300", "-o", tests).code == 0
     assert run_cli("pairs", "-n", "3", "-o", pairs).code == 0
+    given = ("--gt-reward", truth, "--testset", tests, "--pairs", pairs, "--scene", SCENE)
     scored = run_cli(
         "evaluate-reward",
-        tmp_path / "irl" / "REWARD.json",
+        tmp_path / "irl",
+        tmp_path / "irls",
         tmp_path / "w.json",
         truth,
-        "--gt-reward",
-        truth,
-        "--testset",
-        tests,
-        "--pairs",
-        pairs,
-        "--scene",
-        SCENE,
+        *given,
+        "--behaviour",
+        "all",
         "-o",
-        tmp_path / "r.json",
+        tmp_path / "r",
     )
     assert scored.code == 0, scored.stderr
-    report = json.loads((tmp_path / "r.json").read_text())
-    assert report["reward_mse"][str(truth)] == pytest.approx(0.0, abs=1e-12)
-    assert all(0.0 <= v <= 1.0 for v in report["reward_mse"].values())
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    (own,) = [r for r in report["rewards"] if r["path"] == str(truth)]
+    assert own["reward_mse"] == pytest.approx(0.0, abs=1e-12)
+    assert own["method"] == "hand-written"
+    assert all(0.0 <= r["reward_mse"] <= 1.0 for r in report["rewards"])
+    irl_runs = [r for r in report["rewards"] if r["method"] == "ME-IRL"]
+    assert sorted((r["amount"], r["seed"]) for r in irl_runs) == [(2, 0), (2, 1), (2, 2), (3, 0)]
+    assert report["methods"]["ME-IRL"]["mse"]["2"]["n"] == 3
+    assert all(r["behaviour"]["pairs"] == 3 for r in report["rewards"])
+    assert 'id="maps"' in (tmp_path / "r" / "report.html").read_text()
 
 
 def test_demonstration_commands_refuse_bad_input(demos: Path, tmp_path: Path) -> None:
     out = tmp_path / "x"
     assert_user_error(run_cli("irl", demos, "--scene", SCENE, "--demos", "9", "-o", out), 2, "--demos 9", "holds 3")
+    strata = tmp_path / "strata.csv"
+    strata.write_text("demo,group\n0,known\n1,both\n")
+    assert_user_error(
+        run_cli("irl", demos, "--scene", SCENE, "--demos", "2", "--strata", strata, "-o", out), 2, "no group for"
+    )
     traces = tmp_path / "traces.parquet"
     assert run_cli("simulate", "traces", "--gt", "table", "-n", "2", "-o", tmp_path / "s.mcap").code == 0
     assert run_cli("ingest", tmp_path / "s.mcap", "-o", traces).code == 0
