@@ -49,7 +49,7 @@ PAPER_MK := experiments/paper.mk
 paper-features: $(STAMP)
 	$(MAKE) -f $(PAPER_MK) paper-features
 
-paper-rewards:
+paper-rewards: $(STAMP)
 	$(MAKE) -f $(PAPER_MK) paper-rewards
 
 paper-list-targets:

@@ -61,7 +61,7 @@ expand_seeds = $(foreach x,$(subst $(comma), ,$1),$(if $(findstring -,$x),$(shel
 _flags := $(firstword $(MAKEFLAGS))
 dry_run := $(if $(findstring -,$(_flags))$(findstring =,$(_flags)),,$(findstring n,$(_flags)))
 # goals that build nothing record nothing either
-_quiet_goals := list-targets list-prepare paper-rewards help
+_quiet_goals := list-targets list-prepare list-reward-targets help
 dry_run := $(or $(dry_run),$(if $(MAKECMDGOALS),$(if $(filter-out $(_quiet_goals),$(MAKECMDGOALS)),,yes)))
 _stamp_differs = $(shell [ "$$(cat '$1' 2>/dev/null)" = '$(strip $2)' ] || echo yes)
 stamp = $(if $(dry_run),$(if $(call _stamp_differs,$1,$2),$(eval _changed_stamps += $1)),$(shell \
@@ -142,12 +142,18 @@ $(RUNS)/index.html: $(report_targets) $(foreach st,$(STUDIES),$(RUNS)/$(st)/subs
 	$(PYTHON) $(SCRIPTS)/paper_index.py --runs $(RUNS) \
 	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$($(st).note)') -o $@
 
-ifneq ($(strip $(_changed_stamps)),)
-$(sort $(_changed_stamps)): _ferl_force
-	@echo "$@: parameters changed (make -n records nothing)"
+# under make -n, a stamp that would change is a forced target; files that add stamps after this one
+# (experiments/rewards.mk) end with $(eval $(forced_stamps)) too
+define forced_stamps
+ifneq ($$(strip $$(_changed_stamps)),)
+$$(sort $$(_changed_stamps)): _ferl_force
+	@echo "$$@: parameters changed (make -n records nothing)"
+_changed_stamps :=
+endif
+endef
 .PHONY: _ferl_force
 _ferl_force:
-endif
+$(eval $(forced_stamps))
 
 .PHONY: features reports prepare list-targets list-prepare
 features: $(feature_targets)

@@ -30,13 +30,10 @@ table.simulate ?= -n 20 --seed 0
 table.note ?= simulated traces (ferlctl simulate traces --gt table)
 
 include $(_paper_dir)ferl.mk
+include $(_paper_dir)rewards.mk
 
 .DEFAULT_GOAL := paper-features
 .PHONY: paper-features paper-rewards
 paper-features: $(RUNS)/index.html
-
-paper-rewards:
-	@echo "paper-rewards: not available yet. The reward study needs 'ferlctl irl'," >&2
-	@echo "  'ferlctl learn-reward' and 'ferlctl evaluate-reward', which ferlctl does not have" >&2
-	@echo "  (it has reward init/show, pairs and plan only)." >&2
-	@exit 2
+# the reward comparison: 3 tasks x FERL / ME-IRL x N = 1..10 x 10 seeds (experiments/rewards.mk)
+paper-rewards: $(RUNS)/rewards/index.html
