@@ -64,3 +64,10 @@ class Behaviours(StrEnum):
     largest = "largest"  # per method, the rewards with the most data (the paper's 10 traces / demonstrations)
     all = "all"
     none = "none"
+
+
+class Sampling(StrEnum):
+    """How IRL draws more than one induced trajectory per start-goal pair."""
+
+    restarts = "restarts"  # local optima from the straight line plus noisy starts (spread rad on the inner knots)
+    noise = "noise"  # the optimum plus N(0, spread^2) on every inner waypoint (the authors' gen='waypt')

@@ -12,7 +12,7 @@ import typer
 
 from ferlctl.cli.options import ForceOption, SceneOption, claim, parameters
 from ferlctl.errors import UsageError
-from ferlctl.vocabulary import Behaviours, Format
+from ferlctl.vocabulary import Behaviours, Format, Sampling
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
@@ -41,6 +41,13 @@ StrataOption = Annotated[
 ]
 IterationsOption = Annotated[int, typer.Option(metavar="N", help="MaxEnt iterations (the authors': 50).")]
 SamplesOption = Annotated[int, typer.Option(metavar="N", help="Induced trajectories per start-goal pair.")]
+SamplingOption = Annotated[
+    Sampling,
+    typer.Option(help="More than one sample: local optima from noisy starts, or the optimum plus waypoint noise."),
+]
+SpreadOption = Annotated[
+    float, typer.Option(metavar="RAD", help="Noise of the restarts' starts or of the waypoints (std, rad).")
+]
 
 
 def _runs(
@@ -75,6 +82,8 @@ def irl(
     strata: StrataOption = None,
     iterations: IterationsOption = 50,
     samples: SamplesOption = 1,
+    sampling: SamplingOption = Sampling.restarts,
+    spread: SpreadOption = 0.5,
     force: ForceOption = False,
 ) -> None:
     """Deep MaxEnt IRL (the paper's baseline): a 2 x 128 network on positions, with the known features."""
@@ -84,7 +93,7 @@ def irl(
     from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl_runs, write_irl_rewards
     from ferlctl.runtime import set_threads
 
-    options = IrlOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples))
+    options = IrlOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples, sampling=sampling, spread=spread))
     claim(output, "ferlctl.reward", _inputs(demos, scene, strata), force=force)
     set_threads(1)
     model, runs = _runs(demos, scene, count, seeds, strata)
@@ -116,6 +125,8 @@ def learn_reward(
     strata: StrataOption = None,
     iterations: IterationsOption = 50,
     samples: SamplesOption = 1,
+    sampling: SamplingOption = Sampling.restarts,
+    spread: SpreadOption = 0.5,
     force: ForceOption = False,
 ) -> None:
     """FERL's divide and conquer: features fixed, only the weights theta learned by MaxEnt IRL."""
@@ -127,7 +138,9 @@ def learn_reward(
     from ferlctl.reward.terms import write_rewards
     from ferlctl.runtime import set_threads
 
-    options = WeightOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples))
+    options = WeightOptions(
+        maxent=MaxEntOptions(iterations=iterations, samples=samples, sampling=sampling, spread=spread)
+    )
     folders = [Path(f) for f in feature if Path(f).exists()]
     claim(output, "ferlctl.reward", [*_inputs(demos, scene, strata), *folders], force=force)
     set_threads(1)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field, replace
-from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +36,7 @@ from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.progress import SILENT
 from ferlctl.reward.terms import REWARD_FILE, Term, build_cost, make_reward, make_term, write_reward
 from ferlctl.seeding import Stream, rng
+from ferlctl.vocabulary import Sampling
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -189,13 +189,6 @@ def load_irl(folder: Path) -> IrlNetwork:
         msg = f"{folder}: weights do not match the architecture in {IRL_FILE}"
         raise ArtefactError(msg)
     return IrlNetwork(columns, known, params)
-
-
-class Sampling(StrEnum):
-    """How more than one induced trajectory per pair is drawn."""
-
-    restarts = "restarts"  # local optima from the straight line plus noisy starts (spread rad on the inner knots)
-    noise = "noise"  # the optimum plus N(0, spread^2) on every inner waypoint (the authors' gen='waypt')
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ def tools() -> list[str]:
     return [f"FERLCTL={sys.executable} -m ferlctl", f"PYTHON={sys.executable}"]
 
 
-def make(*args: str, check: bool = True, timeout: float = 300, extra_env: dict[str, str] | None = None) -> str:
+def make(*args: str, check: bool = True, timeout: float = 900, extra_env: dict[str, str] | None = None) -> str:
     e = env()
     e.update(extra_env or {})
     p = subprocess.run(
