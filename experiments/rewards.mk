@@ -46,7 +46,8 @@ task3.unknown ?= proxemics
 task3.known ?= table
 task3.study ?= proxemics
 # no public task-3 demonstrations: simulated ones (a lab with the authors' set: task3.demos, task3.strata
-# ?= $(_examples)/demos/tableproxemics_case3.strata.csv)
+# ?= $(_examples)/demos/tableproxemics_case3.strata.csv; task<t>.ingest: extra ingest options, e.g.
+# --segments FILE.csv --topic /joint_states)
 task3.demos ?=
 task3.strata ?=
 task3.simulate ?= -n 20 --seed 0
@@ -79,7 +80,7 @@ endef
 
 define task_rules
 $(if $(task$1.demos),,$(call stamp,$(_rw)/task$1/simulate.params,scene=$(REWARD_SCENE) args=$(task$1.simulate)))
-$(call stamp,$(_rw)/task$1/demos.params,recording=$(call demos_of,$1))
+$(call stamp,$(_rw)/task$1/demos.params,recording=$(call demos_of,$1) args=$(task$1.ingest))
 $(call stamp,$(_rw)/task$1/truth.params,known=$(task$1.known) unknown=$(task$1.unknown))
 $(call stamp,$(_rw)/task$1/testset.params,scene=$(REWARD_SCENE) n=$(REWARD_TESTSET_N) seed=$(REWARD_TESTSET_SEED))
 $(call stamp,$(_rw)/task$1/pairs.params,n=$(REWARD_PAIRS) seed=$(REWARD_PAIRS_SEED))
@@ -91,7 +92,7 @@ $(_rw)/task$1/simulated-demos.mcap: $(REWARD_SCENE) $(_rw)/task$1/simulate.param
 	$$(LAUNCH) $$(FERLCTL) simulate demos --task $1 --scene $(REWARD_SCENE) $(task$1.simulate) -o $$@
 
 $(_rw)/task$1/demos.parquet: $(call recording_files,$(call demos_of,$1)) $(_rw)/task$1/demos.params
-	$$(LAUNCH) $$(FERLCTL) ingest $(call demos_of,$1) --kind demos -o $$@
+	$$(LAUNCH) $$(FERLCTL) ingest $(call demos_of,$1) --kind demos $(task$1.ingest) -o $$@
 
 $(_rw)/task$1/truth.json: $(_rw)/task$1/truth.params
 	$$(FERLCTL) reward init --term coffee=0 --term $(task$1.known)=10 --term $(task$1.unknown)=10 -o $$@
