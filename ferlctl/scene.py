@@ -1,15 +1,29 @@
-"""Scene files: named objects with xyz positions in the robot's base frame (metres)."""
+"""Scene files: named objects with xyz positions in the robot's base frame (metres).
+
+An optional ``per_trace`` section moves objects between simulated traces (uniform ranges per axis,
+or a list of positions taken in turn); only the simulated teacher reads it, every other stage uses
+``objects``. See schemas/scene.md.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ferlctl.errors import UsageError
 
 Objects = dict[str, tuple[float, float, float]]
+_AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where one object is in each trace: uniform in a range per axis (other axes stay put), or listed positions."""
+
+    ranges: dict[int, tuple[float, float]] = field(default_factory=dict)  # axis index -> (low, high)
+    positions: tuple[tuple[float, float, float], ...] = ()  # trace k takes entry k mod len
 
 
 @dataclass(frozen=True)
@@ -18,6 +32,30 @@ class Scene:
 
     objects: Objects
     source: str | None = None
+    per_trace: dict[str, Placement] = field(default_factory=dict)
+
+    def trace_objects(self, count: int, seed: int) -> list[Objects]:
+        """The objects of each of ``count`` traces: ``objects`` with the ``per_trace`` placements applied.
+
+        Ranges are drawn uniformly from the seed's objects stream (object by object, axis by axis), so
+        a scene without ``per_trace`` gives ``objects`` for every trace and draws nothing.
+        """
+        import numpy as np
+
+        from ferlctl.seeding import Stream, rng
+
+        draw = rng(seed, Stream.objects)
+        names = list(self.objects)
+        placed = np.tile(np.array([self.objects[n] for n in names], dtype=np.float64).reshape(-1, 3), (count, 1, 1))
+        for name, placement in self.per_trace.items():
+            i = names.index(name)
+            for axis, (low, high) in placement.ranges.items():
+                placed[:, i, axis] = draw.uniform(low, high, size=count)
+            if placement.positions:
+                placed[:, i] = np.array(placement.positions)[np.arange(count) % len(placement.positions)]
+        return [
+            {n: (float(x), float(y), float(z)) for n, (x, y, z) in zip(names, trace, strict=True)} for trace in placed
+        ]
 
 
 def parse_objects(raw: Any, where: str) -> Objects:
@@ -42,6 +80,45 @@ def parse_objects(raw: Any, where: str) -> Objects:
     return objects
 
 
+def _finite_pair(bounds: Any) -> tuple[float, float] | None:
+    """``[low, high]`` as finite floats with low <= high, else None."""
+    if not (isinstance(bounds, list) and len(bounds) == 2):
+        return None
+    try:
+        low, high = float(bounds[0]), float(bounds[1])
+    except (TypeError, ValueError):
+        return None
+    return (low, high) if math.isfinite(low) and math.isfinite(high) and low <= high else None
+
+
+def parse_placements(raw: Any, objects: Objects, where: str) -> dict[str, Placement]:
+    """Validate ``per_trace``: per object of the scene, ``{x: [low, high], ...}`` or a list of [x, y, z]."""
+    if not isinstance(raw, dict):
+        msg = f"{where}: per_trace must map object names to ranges or lists of positions"
+        raise UsageError(msg)
+    placements: dict[str, Placement] = {}
+    for name, spec in raw.items():
+        if name not in objects:
+            msg = f"{where}: per_trace names {name!r}, which is not among the scene's objects"
+            raise UsageError(msg)
+        if isinstance(spec, list) and spec:
+            listed = parse_objects({f"{name} #{k}": p for k, p in enumerate(spec)}, f"{where} per_trace")
+            placements[str(name)] = Placement(positions=tuple(listed.values()))
+            continue
+        if not (isinstance(spec, dict) and spec and set(spec) <= set(_AXES)):
+            msg = f"{where}: per_trace {name!r} needs a list of [x, y, z] or ranges like x: [low, high]"
+            raise UsageError(msg)
+        ranges = {}
+        for axis, bounds in spec.items():
+            pair = _finite_pair(bounds)
+            if pair is None:
+                msg = f"{where}: per_trace {name}.{axis} needs [low, high] with low <= high, got {bounds!r}"
+                raise UsageError(msg)
+            ranges[_AXES.index(axis)] = pair
+        placements[str(name)] = Placement(ranges=ranges)
+    return placements
+
+
 def load_scene(path: Path) -> Scene:
     """Read a scene YAML file (see schemas/scene.md)."""
     import yaml
@@ -57,4 +134,10 @@ def load_scene(path: Path) -> Scene:
     if not isinstance(raw, dict) or "objects" not in raw:
         msg = f"{path}: a scene needs an 'objects' mapping"
         raise UsageError(msg)
-    return Scene(parse_objects(raw["objects"], str(path)), str(path))
+    objects = parse_objects(raw["objects"], str(path))
+    unknown = sorted(set(raw) - {"objects", "per_trace"})
+    if unknown:
+        msg = f"{path}: unknown scene key(s) {', '.join(map(str, unknown))} (known: objects, per_trace)"
+        raise UsageError(msg)
+    per_trace = parse_placements(raw["per_trace"], objects, str(path)) if "per_trace" in raw else {}
+    return Scene(objects, str(path), per_trace)

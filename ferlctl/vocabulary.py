@@ -56,3 +56,10 @@ class Precision(StrEnum):
 
     float64 = "float64"
     float32 = "float32"
+
+
+class Moves(StrEnum):
+    """How the simulated teacher steps: the end effector's pose (a hand moving the arm) or joint angles."""
+
+    task = "task"
+    joint = "joint"

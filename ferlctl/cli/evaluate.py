@@ -86,10 +86,21 @@ def evaluate(
     write_report(output, report)
     doc = report.document
     above = doc["testset"]["above_table"] < doc["testset"]["states"]  # else the above-table column repeats MSE_norm
-    columns = ("traces", "n", "MSE", "MSE_norm", "const 0", "const mean", *(("above",) if above else ()))
+    columns = (
+        "traces",
+        "n",
+        "MSE",
+        "MSE_norm",
+        "const 0",
+        "const mean",
+        "balanced",
+        "bal. 0",
+        *(("above",) if above else ()),
+    )
     display.table(
         f"{gt}: {len(doc['features'])} feature(s) on {doc['testset']['states']} test states "
-        f"(clip {'on' if clip else 'off'}); n members, mean±SE; const: MSE of predicting 0 or the mean"
+        f"(clip {'on' if clip else 'off'}); n members, mean±SE; const: MSE of predicting 0 or the mean; "
+        "balanced: mean of the MSE where the ground truth is > 0 and where it is not (bal. 0: predicting 0)"
         + ("; above: MSE_norm with the EE above the table" if above else ""),
         columns,
         (
@@ -100,6 +111,8 @@ def evaluate(
                 _compact(g["all"]["mse_norm"]),
                 f"{g['all']['mse_zero']['mean']:.4f}",
                 f"{g['all']['mse_mean']['mean']:.4f}",
+                _compact(g["all"]["mse_balanced"]),
+                f"{g['all']['mse_balanced_zero']['mean']:.4f}",
                 *((f"{g['above_table']['mse_norm']['mean']:.4f}",) if above else ()),
             )
             for n, g in doc["groups"].items()

@@ -9,7 +9,7 @@ import typer
 
 from ferlctl.cli.evaluate import GtOption
 from ferlctl.cli.options import ForceOption, RobotOption, SceneOption, UrdfOption, claim
-from ferlctl.vocabulary import Format, Order
+from ferlctl.vocabulary import Format, Moves, Order
 
 
 def simulate_traces(
@@ -26,23 +26,37 @@ def simulate_traces(
     order: Annotated[
         Order, typer.Option(help="Write traces high->low (decreasing, the paper's protocol) or low->high.")
     ] = Order.decreasing,
+    moves: Annotated[
+        Moves,
+        typer.Option(help="Steepest descent in the end effector's pose (a hand guiding the arm) or in joint angles."),
+    ] = Moves.task,
     force: ForceOption = False,
 ) -> None:
-    """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording."""
+    """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording.
+
+    A scene's ``per_trace`` section moves its objects between traces (ranges or lists, schemas/scene.md);
+    each trace's positions are written into its trace_start annotation, where ingest reads them.
+    """
     from ferlctl.cli import display
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
-    from ferlctl.simulate.traces import simulate_recording
+    from ferlctl.simulate.traces import TeacherStyle, simulate_recording
 
     claim(output, "ferlctl.recording", [scene, urdf], force=force)
     set_threads(1)
     model = RobotModel.load(robot, urdf)
-    result = simulate_recording(
-        output, model, load_scene(scene) if scene else None, gt, count, seed=seed, fmt=fmt, order=order
-    )
+    loaded = load_scene(scene) if scene else None
+    style = TeacherStyle(moves=moves)
+    result = simulate_recording(output, model, loaded, gt, count, seed=seed, fmt=fmt, order=order, style=style)
     lengths = [len(t) for t in result.traces]
     display.out.print(
         f"{output}: {len(lengths)} simulated {gt} traces ({order}), {min(lengths)}-{max(lengths)} states each, "
         f"{fmt} with /ferl/annotations"
     )
+    for name in loaded.per_trace if loaded else ():
+        where = [o[name] for o in result.objects]
+        spans = ", ".join(
+            f"{axis} {min(p[i] for p in where):.2f}..{max(p[i] for p in where):.2f}" for i, axis in enumerate("xyz")
+        )
+        display.out.print(f"{name}: {len(set(where))} position(s) across the traces ({spans}), in the annotations")

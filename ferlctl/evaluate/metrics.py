@@ -6,6 +6,11 @@ Alone it misleads: with one short trace the untrained normalisers explode and MS
 while the raw MSE is poor, and a feature non-zero on 2% of the test set is "learned" best by a
 constant 0. So every score comes with the raw MSE, the constant-0 and constant-mean predictors,
 and the same on the test states with the end effector above the table.
+
+The balanced MSE is the mean of the MSE on the states where the ground truth is > 0 and on the
+rest (where it is 0, or below for ``table``), so a sparse feature's few non-zero states weigh as
+much as the many zero ones: predicting 0 scores half the mean squared truth where it is > 0. When
+one part is empty it is the MSE.
 """
 
 from __future__ import annotations
@@ -23,6 +28,13 @@ if TYPE_CHECKING:
 
 def _mse(prediction: torch.Tensor, truth: torch.Tensor) -> float:
     return float(((prediction.double() - truth.double()) ** 2).mean()) if len(truth) else float("nan")
+
+
+def _balanced(prediction: torch.Tensor, truth: torch.Tensor) -> float:
+    positive = truth > 0
+    if bool(positive.all()) or not bool(positive.any()):
+        return _mse(prediction, truth)
+    return 0.5 * (_mse(prediction[positive], truth[positive]) + _mse(prediction[~positive], truth[~positive]))
 
 
 def _normalised(raw: torch.Tensor, low: float, high: float, clip: bool) -> torch.Tensor:
@@ -48,13 +60,17 @@ def score_feature(
         g = truth[mask]
         mse = _mse(learned[mask], g)
         random = float(np.mean([_mse(r[mask], g) for r in randoms]))
+        zero, mean = torch.zeros_like(g), torch.full_like(g, float(g.mean())) if len(g) else g
         scores[subset] = {
             "states": int(mask.sum()),
             "mse": mse,
             "mse_random": random,
             "mse_norm": mse / random if random > 0 else float("nan"),
-            "mse_zero": _mse(torch.zeros_like(g), g),
-            "mse_mean": _mse(torch.full_like(g, float(g.mean())) if len(g) else g, g),
+            "mse_zero": _mse(zero, g),
+            "mse_mean": _mse(mean, g),
+            "mse_balanced": _balanced(learned[mask], g),
+            "mse_balanced_zero": _balanced(zero, g),
+            "mse_balanced_mean": _balanced(mean, g),
         }
     return scores
 

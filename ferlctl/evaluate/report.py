@@ -314,6 +314,7 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
     head = ["traces", "members", "MSE", "MSE_norm"]
     head += ["MSE_norm, EE above table"] if above_distinct else []
     head += ["MSE predicting 0", "MSE predicting mean", "vs constant (mean MSE)", "members worse than constant"]
+    head += ["balanced MSE", "balanced, predicting 0", "balanced, predicting mean"]
     rows = []
     for n, members in groups.items():
         g = summary[str(n)]["all"]
@@ -325,6 +326,9 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
             _number(g["mse_mean"]["mean"]),
             _verdict(g["mse"]["mean"], g["mse_zero"]["mean"], g["mse_mean"]["mean"]),
             f'<span class="{"bad" if losers else "good"}">{losers} of {len(members)}</span>',
+            mean_se(g["mse_balanced"]),
+            _number(g["mse_balanced_zero"]["mean"]),
+            _number(g["mse_balanced_mean"]["mean"]),
         ]
         rows.append(row)
     return _table(head, rows, "numbers")
@@ -336,7 +340,7 @@ def features_table(
     """Every member: its scores and how it compares with the constant predictors."""
     head = ["feature", "seed", "traces", "subspace", "MSE", "MSE_norm"]
     head += ["MSE_norm, EE above table"] if above_distinct else []
-    head += ["vs constant"]
+    head += ["vs constant", "balanced MSE"]
     shown = {id(r) for r in medians.values()}
     rows = []
     for members in groups.values():
@@ -352,7 +356,7 @@ def features_table(
                 _number(m["mse_norm"]),
             ]
             row += [_number(result.scores["above_table"]["mse_norm"])] if above_distinct else []
-            row += [_verdict(m["mse"], m["mse_zero"], m["mse_mean"])]
+            row += [_verdict(m["mse"], m["mse_zero"], m["mse_mean"]), _number(m["mse_balanced"])]
             rows.append(row)
     return _table(head, rows, "numbers")
 
@@ -557,7 +561,8 @@ img {{ max-width: 100%; }} figcaption, .note {{ font-size: 0.9rem; color: #555; 
 <p class="note">{len(report["features"])} feature(s) on {t["states"]} test states ({above}). Learned values {clip}.
 MSE_norm = MSE / mean MSE of 10 untrained networks normalised on the same training states (1 = random, as in the
 paper). A feature must also beat the constant predictors (always 0, always the test-set mean): MSE_norm alone
-flatters features that are mostly zero.</p>
+flatters features that are mostly zero. Balanced MSE = mean of the MSE where the ground truth is &gt; 0 and where
+it is not, so the few states where a sparse feature matters count as much as the many where it is 0.</p>
 {warning_block}
 <h2>Summary per number of traces</h2>
 {summary_table(report["groups"], page.groups, page.above_distinct)}

@@ -26,6 +26,17 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 REPORT_SCHEMA = "ferlctl.report"
+#: The per-feature numbers aggregated by trace count (metrics.score_feature computes them).
+METRICS = (
+    "mse",
+    "mse_norm",
+    "mse_random",
+    "mse_zero",
+    "mse_mean",
+    "mse_balanced",
+    "mse_balanced_zero",
+    "mse_balanced_mean",
+)
 
 #: 2-D projection of the paper's figures per ground truth: EE position axes, or EE rotation-matrix entries
 PROJECTIONS = {"table": ("y", "z"), "coffee": ("r00", "r20")}
@@ -84,22 +95,18 @@ def evaluate_features(
     above = states[:, testset.layout.columns.index(f"{testset.layout.ee_frame}.z")] > 0
     results = []
     for feature in features:
-        missing = [c for c in feature.columns if c not in testset.layout.columns]
+        missing = testset.layout.missing(feature.columns)
         if missing:
             msg = f"{feature.path}: the test set lacks the feature's column(s) {', '.join(missing[:4])}"
             raise EvaluationError(msg)
-        idx = [testset.layout.columns.index(c) for c in feature.columns]
-        x = states[:, idx]
+        x = testset.layout.picker(feature.columns)(states)
         scores = score_feature(feature, x, truth, above, clip=clip)
         with torch.no_grad():
             values = feature.module(x.to(torch.float32)).double().numpy()
         results.append(FeatureResult(feature, scores, values))
     summary = {
         str(n): {
-            subset: {
-                metric: aggregate([r.scores[subset][metric] for r in members])
-                for metric in ("mse", "mse_norm", "mse_random", "mse_zero", "mse_mean")
-            }
+            subset: {metric: aggregate([r.scores[subset][metric] for r in members]) for metric in METRICS}
             for subset in ("all", "above_table")
         }
         for n, members in by_traces(results).items()

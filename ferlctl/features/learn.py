@@ -84,8 +84,7 @@ class StatesData:
     def columns(self, groups: list[str]) -> tuple[list[str], np.ndarray]:
         """Column names and the state matrix of a subspace."""
         names = self.layout.select(groups)
-        index = [self.layout.columns.index(c) for c in names]
-        return names, self.x[:, index]
+        return names, self.layout.picker(names).array(self.x)
 
 
 def choose_traces(data: StatesData, options: LearnOptions, seed: int) -> list[int]:
@@ -143,7 +142,8 @@ def select_subspaces(
     other half. With ``selection_folds`` 2 the halves then swap roles and the two scores are averaged,
     which halves the variance of the choice (right subspace in 37 of 40 runs on the shared data,
     against 28 of 40 with one split)."""
-    progress.start("selecting subspace", len(options.candidates))
+    candidates = data.layout.expand(options.candidates)  # relative:* -> one candidate per object
+    progress.start("selecting subspace", len(candidates))
     splits = {}
     for seed, traces in traces_by_seed.items():
         if len(traces) < 2:
@@ -158,7 +158,7 @@ def select_subspaces(
     folds = [splits] if options.selection_folds == 1 else [splits, {s: (b, a) for s, (a, b) in splits.items()}]
     scores: dict[int, dict[str, float]] = {seed: {} for seed in traces_by_seed}
     config = TrainConfig(**{**options.config.__dict__, "epochs": options.selection_epochs})
-    for candidate in options.candidates:
+    for candidate in candidates:
         name = "+".join(candidate)
         _, x = data.columns(list(candidate))
         for fold in folds:
@@ -248,7 +248,7 @@ def untrained_baseline(arch: Architecture, train_x: np.ndarray, seed: int) -> di
 
 def subspace_document(selections: list[Selection], options: LearnOptions, provenance: dict[str, Any]) -> dict[str, Any]:
     """SUBSPACE.json: per seed the split, the held-out losses and the choice; overall, the majority choice."""
-    names = ["+".join(c) for c in options.candidates]
+    names = list(selections[0].scores)  # the candidates as selection expanded them, in order
     votes = {n: sum(s.chosen == n for s in selections) for n in names}
     mean_loss = {n: float(np.mean([s.scores[n] for s in selections])) for n in names}
     choice = max(names, key=lambda n: (votes[n], -mean_loss[n]))
@@ -256,8 +256,7 @@ def subspace_document(selections: list[Selection], options: LearnOptions, proven
         "schema": SUBSPACE_SCHEMA,
         "schema_version": 1,
         "candidates": [
-            {"name": n, "groups": list(c), "votes": votes[n], "mean_held_out_loss": mean_loss[n]}
-            for n, c in zip(names, options.candidates, strict=True)
+            {"name": n, "groups": n.split("+"), "votes": votes[n], "mean_held_out_loss": mean_loss[n]} for n in names
         ],
         "per_seed": [s.to_json() for s in selections],
         "choice": {"name": choice, "groups": choice.split("+")},

@@ -4,6 +4,14 @@ For the 7-DOF JACO2 with two objects this is the recorded 97-D layout: angles 0:
 (row-major 3x3 per frame), frame positions 70:91, object positions 91:97. Named column groups
 (``angles``, ``rotations``, ``ee_rotation``, ``positions``, ``ee_position``, ``objects``) let later
 stages pick subspaces (the paper's 27-D positions and 9-D EE rotation) by name.
+
+Derived groups are computed from the stored columns whenever they are selected, never stored:
+``relative:<object>`` holds every joint frame's xyz minus the object's xyz (columns named
+``<frame>.x-<object>.x``) and ``ee_relative:<object>`` the end effector's alone, so a feature of
+"where the arm is with respect to the laptop" stays one function when the laptop moves between
+traces. Scene objects carry no orientation, so the differences are in the base frame's axes. A
+:class:`ColumnPicker` maps raw states to any columns, stored or derived, in numpy or
+(differentiably) in torch.
 """
 
 from __future__ import annotations
@@ -22,6 +30,9 @@ if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
 
 GROUPS = ("angles", "rotations", "ee_rotation", "positions", "ee_position", "objects")
+#: Derived groups per object, ``<kind>:<object>``; ``<kind>:*`` in a candidate list means one candidate per object.
+RELATIVE, EE_RELATIVE = "relative", "ee_relative"
+EACH_OBJECT = "*"
 _AXES = ("x", "y", "z")
 
 
@@ -60,15 +71,59 @@ class StateLayout:
             "objects": objects,
         }
 
+    @property
+    def derived(self) -> dict[str, tuple[str, str]]:
+        """Derived columns: name -> (stored column, stored column subtracted from it)."""
+        return {f"{f}.{a}-{o}.{a}": (f"{f}.{a}", f"{o}.{a}") for o in self.objects for f in self.frames for a in _AXES}
+
+    @property
+    def derived_groups(self) -> dict[str, list[str]]:
+        """``relative:<object>``: the joint frames' xyz minus the object's; ``ee_relative:<object>``: the EE's."""
+        groups = {}
+        for o in self.objects:
+            groups[f"{RELATIVE}:{o}"] = [f"{f}.{a}-{o}.{a}" for f in self.frames for a in _AXES]
+            groups[f"{EE_RELATIVE}:{o}"] = [f"{self.ee_frame}.{a}-{o}.{a}" for a in _AXES]
+        return groups
+
     def select(self, groups: Sequence[str]) -> list[str]:
-        """Columns of several groups, in layout order, without duplicates."""
-        known = self.groups
+        """Columns of several groups (stored or derived), in layout order, without duplicates."""
+        known = self.groups | self.derived_groups
         unknown = [g for g in groups if g not in known]
         if unknown:
-            msg = f"unknown column group(s) {', '.join(unknown)}; known: {', '.join(GROUPS)}"
+            msg = f"unknown column group(s) {', '.join(unknown)}; known: {', '.join(known)}"
             raise FeatureError(msg)
         chosen = {c for g in groups for c in known[g]}
-        return [c for c in self.columns if c in chosen]
+        return [c for c in [*self.columns, *self.derived] if c in chosen]
+
+    def expand(self, candidates: Sequence[Sequence[str]]) -> list[tuple[str, ...]]:
+        """Candidate subspaces with ``<kind>:*`` made one candidate per object (none without objects)."""
+        wildcards = {f"{kind}:{EACH_OBJECT}": kind for kind in (RELATIVE, EE_RELATIVE)}
+        expanded: list[tuple[str, ...]] = []
+        for candidate in candidates:
+            if not any(g in wildcards for g in candidate):
+                expanded.append(tuple(candidate))
+                continue
+            expanded += [tuple(f"{wildcards[g]}:{o}" if g in wildcards else g for g in candidate) for o in self.objects]
+        if not expanded:
+            msg = f"no candidate subspace applies: {', '.join(wildcards)} need scene objects, and the states have none"
+            raise FeatureError(msg)
+        return list(dict.fromkeys(expanded))
+
+    def missing(self, columns: Sequence[str]) -> list[str]:
+        """The columns that states of this layout neither store nor derive."""
+        known = {*self.columns, *self.derived}
+        return [c for c in columns if c not in known]
+
+    def picker(self, columns: Sequence[str]) -> ColumnPicker:
+        """The map from raw states of this layout to ``columns`` (stored or derived)."""
+        missing = self.missing(columns)
+        if missing:
+            msg = f"states lack column(s) {', '.join(missing[:5])} (objects: {', '.join(self.objects) or 'none'})"
+            raise FeatureError(msg)
+        index = {c: i for i, c in enumerate(self.columns)}
+        derived = self.derived
+        sources = [derived.get(c, (c, None)) for c in columns]
+        return ColumnPicker([index[a] for a, _ in sources], [-1 if b is None else index[b] for _, b in sources])
 
     def to_json(self) -> dict[str, Any]:
         """JSON form stored in artefact metadata (groups spelled out for readers without ferlctl)."""
@@ -85,6 +140,39 @@ class StateLayout:
     def from_json(cls, data: dict[str, Any]) -> StateLayout:
         """Inverse of :meth:`to_json`."""
         return cls(tuple(data["joints"]), tuple(data["frames"]), tuple(data["objects"]), str(data["ee_frame"]))
+
+
+class ColumnPicker(torch.nn.Module):
+    """Raw states (B, D) -> chosen columns (B, K): stored ones copied, derived ones as a difference of two.
+
+    ``forward`` is differentiable (a planner's gradient reaches the joint frames through it);
+    :meth:`array` is the same map on numpy matrices. Stored columns come out bit-identical.
+    """
+
+    def __init__(self, plus: list[int], minus: list[int]) -> None:
+        super().__init__()
+        self.plus: torch.Tensor
+        self.minus: torch.Tensor
+        self.mask: torch.Tensor
+        self.register_buffer("plus", torch.tensor(plus, dtype=torch.long))
+        self.register_buffer("minus", torch.tensor([max(m, 0) for m in minus], dtype=torch.long))
+        self.register_buffer("mask", torch.tensor([m >= 0 for m in minus], dtype=torch.bool))
+        self.derives = bool(self.mask.any())
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """(B, K) columns of (B, D) raw states."""
+        picked = states.index_select(1, self.plus)
+        if not self.derives:
+            return picked
+        return picked - states.index_select(1, self.minus) * self.mask.to(states.dtype)
+
+    def array(self, states: np.ndarray) -> np.ndarray:
+        """The same map on a numpy (N, D) matrix."""
+        picked: np.ndarray = states[:, self.plus.numpy()]
+        if not self.derives:
+            return picked
+        result: np.ndarray = picked - states[:, self.minus.numpy()] * self.mask.numpy()
+        return result
 
 
 class RawStateBuilder:

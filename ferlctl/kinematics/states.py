@@ -52,13 +52,12 @@ class States:
         return self.x[:, self.layout.columns.index(name)]
 
     def select(self, columns: list[str]) -> np.ndarray:
-        """The named columns (N, len(columns)), with a one-line error when one is missing."""
-        missing = [c for c in columns if c not in self.layout.columns]
+        """The named columns (N, len(columns)), stored or derived, with a one-line error when one is missing."""
+        missing = self.layout.missing(columns)
         if missing:
             msg = f"{self.where}: lacks column(s) {', '.join(missing[:5])}"
             raise ArtefactError(msg)
-        index = [self.layout.columns.index(c) for c in columns]
-        return self.x[:, index]
+        return self.layout.picker(columns).array(self.x)
 
 
 def states_document(layout: StateLayout, model: RobotModel, dtype: Precision, objects: Objects) -> dict[str, Any]:

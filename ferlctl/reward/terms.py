@@ -25,12 +25,13 @@ from ferlctl.errors import ArtefactError, FerlError, UsageError
 from ferlctl.features.network import forward_raw
 from ferlctl.features.store import ensemble_members, is_feature_dir, load_feature
 from ferlctl.groundtruth import BUILTIN, ENTRY_POINT_GROUP, resolve
+from ferlctl.kinematics.layout import StateLayout
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
 
     from ferlctl.features.store import LoadedFeature
-    from ferlctl.kinematics.layout import StateLayout
+    from ferlctl.kinematics.layout import ColumnPicker
 
 REWARD_SCHEMA = "ferlctl.reward"
 REWARD_FILE = "REWARD.json"
@@ -269,12 +270,11 @@ class _LearnedTerm(torch.nn.Module):
     """A feature or an ensemble (members sharing columns and architecture), batched over members:
     the mean of each member's (raw - min) / (max - min) on the columns it reads."""
 
-    def __init__(self, members: list[LoadedFeature], index: list[int], dtype: torch.dtype) -> None:
+    def __init__(self, members: list[LoadedFeature], picker: ColumnPicker, dtype: torch.dtype) -> None:
         super().__init__()
-        self.index: torch.Tensor
+        self.picker = picker  # stored columns, or derived ones (relative:<object>) computed here
         self.minimum: torch.Tensor
         self.span: torch.Tensor
-        self.register_buffer("index", torch.tensor(index, dtype=torch.long))
         layers = len(members[0].module.weights)
         stacked = [torch.stack([m.module.weights[i].detach() for m in members]).to(dtype) for i in range(layers)]
         self.params = torch.nn.ParameterList([torch.nn.Parameter(p, requires_grad=False) for p in stacked])
@@ -285,7 +285,7 @@ class _LearnedTerm(torch.nn.Module):
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """(B,) mean normalised value over members."""
-        x = states.index_select(1, self.index)
+        x = self.picker(states)
         raw = forward_raw(list(self.params), x.unsqueeze(0).expand(len(self.minimum), -1, -1))
         return ((raw - self.minimum) / self.span).mean(0)
 
@@ -346,16 +346,18 @@ class RewardCost(torch.nn.Module):
             if member.columns != columns or member.document["architecture"] != members[0].document["architecture"]:
                 msg = f"{where}: ensemble member {member.path} reads other columns or has another architecture"
                 raise ArtefactError(msg)
-        missing = [c for c in columns if c not in self.layout.columns]
+        missing = self.layout.missing(columns)
         if missing:
-            objects = sorted({c.rsplit(".", 1)[0] for c in missing} - set(self.layout.frames))
+            derived = StateLayout.from_json(members[0].document["layout"]).derived  # the feature's own layout
+            stored = [s for c in missing for s in derived.get(c, (c,))]
+            objects = sorted({c.rsplit(".", 1)[0] for c in stored} - set(self.layout.frames))
             what = f"object(s) {', '.join(objects)}" if objects else f"column(s) {', '.join(missing[:3])}"
             msg = (
                 f"{where} ({term.path}) needs {what}, which the scene's raw state lacks "
                 f"(objects: {', '.join(self.layout.objects) or 'none'})"
             )
             raise ArtefactError(msg)
-        module = _LearnedTerm(members, [self.layout.columns.index(c) for c in columns], dtype)
+        module = _LearnedTerm(members, self.layout.picker(columns), dtype)
         self.learned.append(module)
         return module
 

@@ -1,9 +1,12 @@
 """A simulated teacher: feature traces as the paper's protocol asks a person to give them.
 
 Appendix "Protocols for Feature Trace Collection": start in diverse states where the feature is
-high and move the arm until it is near 0. Here the arm follows the ground truth's gradient through
-the differentiable kinematics in joint space, with human-like noise and occasional small steps
-the wrong way, all traces at once. Deterministic for a seed. The traces are written as real
+high and move the arm until it is near 0. Here the arm follows the ground truth's steepest descent
+through the differentiable kinematics, with human-like noise and occasional small steps the wrong
+way, all traces at once. By default the steps are steepest in the end effector's pose (position and
+orientation), as a hand guiding the arm moves it: steepest in joint angles (``Moves.joint``, the
+earlier teacher) swings the base joint, so every laptop trace left sideways and a feature learned
+from them was a ridge, not a bump. Deterministic for a seed. The traces are written as real
 recordings (ROS1 bag, rosbag2 or MCAP of JointState with annotations) so they take the same path
 through ``ferlctl ingest`` as a lab's recordings.
 """
@@ -21,17 +24,19 @@ from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.seeding import rng as seeded_rng
-from ferlctl.vocabulary import Format, Order
+from ferlctl.vocabulary import Format, Moves, Order
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
 
+    from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
 
 
 @dataclass(frozen=True)
 class TeacherStyle:
-    """How the simulated person moves (joint-space step sizes in rad, probabilities per step)."""
+    """How the simulated person moves (joint-space sizes in rad, task-space in m, probabilities per step)."""
 
     step: float = 0.05
     noise: float = 0.008
@@ -40,6 +45,33 @@ class TeacherStyle:
     max_steps: int = 100
     candidates: int = 8192
     start_above: float = 0.92
+    moves: Moves = Moves.task
+    task_step: float = 0.035  # metres of end-effector pose per sample (task moves); about step's reach
+    rotation_scale: float = 0.1  # metres that one unit of rotation-matrix change counts as in the pose
+
+
+def _descent(model: RobotModel, q: torch.Tensor, grad: torch.Tensor, style: TeacherStyle) -> torch.Tensor:
+    """Per unit of ``style.step``: the descent direction of the teacher's moves (joint or task space)."""
+    if style.moves is Moves.joint:
+        steepest: torch.Tensor = -grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-9)
+        return steepest
+
+    def pose(angles: torch.Tensor) -> torch.Tensor:
+        rotation, position = model.frames(angles, [model.ee_frame])
+        return torch.cat([position[:, 0], style.rotation_scale * rotation[:, 0].reshape(len(angles), 9)], 1)
+
+    joints, h = q.shape[1], 1e-6
+    eye = torch.eye(joints, dtype=q.dtype)
+    shifted = torch.cat([q[:, None, :] + h * eye, q[:, None, :] - h * eye], 1).reshape(-1, joints)
+    ahead, behind = pose(shifted).reshape(len(q), 2, joints, -1).unbind(1)
+    jacobian = ((ahead - behind) / (2 * h)).transpose(1, 2)  # (B, 12, J): d pose / d q by central differences
+    metric = jacobian.transpose(1, 2) @ jacobian + 1e-4 * eye
+    direction = -torch.linalg.solve(metric, grad.unsqueeze(2)).squeeze(2)
+    reach = (jacobian @ direction.unsqueeze(2)).squeeze(2).norm(dim=1, keepdim=True)
+    direction = direction * (style.task_step / style.step) / reach.clamp(min=1e-9)
+    # near a singularity a small pose step needs large joint steps: at most 4 joint-space steps' worth
+    capped: torch.Tensor = direction / (direction.norm(dim=1, keepdim=True) / 4.0).clamp(min=1.0)
+    return capped
 
 
 def _ee_columns(builder: RawStateBuilder) -> list[int]:
@@ -60,47 +92,90 @@ def _diverse(points: np.ndarray, pool: np.ndarray, count: int, rng: np.random.Ge
     return result
 
 
+def _climb(
+    feature: Callable[[torch.Tensor, StateLayout], torch.Tensor],
+    builder: RawStateBuilder,
+    q: torch.Tensor,
+    objects: torch.Tensor | None,
+    target: torch.Tensor,
+    style: TeacherStyle,
+) -> torch.Tensor:
+    """Starts raised to ``target`` by noise-free ascent of the ground truth (not recorded): where a person
+    puts the arm before teaching, e.g. right above the laptop wherever it stands."""
+    for _ in range(style.max_steps):
+        q.requires_grad_(True)
+        value = feature(builder(q, objects), builder.layout)
+        (grad,) = torch.autograd.grad(value.sum(), q)
+        low = (value < target).detach()
+        if not bool(low.any()):
+            break
+        with torch.no_grad():
+            step = 0.2 * style.step * grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-9)
+            q = (q + step * low.unsqueeze(1)).detach()
+    return q.detach()
+
+
 def simulate_traces(
     model: RobotModel,
-    objects: Objects,
+    objects: Objects | list[Objects],
     gt: str,
     count: int,
     *,
     seed: int,
     style: TeacherStyle | None = None,
 ) -> list[np.ndarray]:
-    """``count`` joint-space traces from high to low ground-truth value (high first)."""
+    """``count`` joint-space traces from high to low ground-truth value (high first).
+
+    ``objects`` is one scene for every trace, or one per trace (objects moved between traces): the
+    starts are then chosen per placement, among the same sampled configurations.
+    """
     style = style or TeacherStyle()
     if count < 1:
         raise UsageError("simulate at least one trace", parameter="count", value=count)
+    per_trace = objects if isinstance(objects, list) else [objects] * count
+    if len(per_trace) != count:
+        msg = f"give one placement of the objects per trace ({len(per_trace)} for {count} traces)"
+        raise UsageError(msg, parameter="objects", value=len(per_trace))
     feature = resolve(gt)
-    builder = RawStateBuilder(model, list(objects))
-    obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
+    names = list(per_trace[0])
+    builder = RawStateBuilder(model, names)
+    placed = np.array([[o[n] for n in names] for o in per_trace], dtype=np.float64).reshape(count, len(names), 3)
+    obj = torch.as_tensor(placed) if names else None
     ee_z = builder.layout.columns.index(f"{model.ee_frame}.z")
     rng = seeded_rng(seed)
     with torch.no_grad():
         candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(model.joint_names))))
-        states = builder(candidates, obj if len(objects) else None)
-        values = feature(states, builder.layout)
-    peak = float(values.max())
-    if peak <= 0:
-        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
-        raise UsageError(msg)
-    usable = (values >= style.start_above * peak) & (states[:, ee_z] > 0.05)
-    pool = torch.nonzero(usable).flatten().numpy()
-    if len(pool) < count:
-        pool = torch.argsort(values, descending=True)[: max(count, 1)].numpy()
-    q = candidates[_diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, count, rng)].clone()
+    q = torch.empty(count, len(model.joint_names), dtype=torch.float64)
+    peak = torch.empty(count, dtype=torch.float64)
+    configs, which = np.unique(placed.reshape(count, -1), axis=0, return_inverse=True)
+    for c, config in enumerate(configs):  # one scene: one placement of the objects, all traces together
+        members = np.flatnonzero(which.reshape(-1) == c)
+        with torch.no_grad():
+            states = builder(candidates, torch.as_tensor(config).reshape(-1, 3) if names else None)
+            values = feature(states, builder.layout)
+        top = float(values.max())
+        if top <= 0:
+            msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
+            raise UsageError(msg)
+        peak[members] = top
+        usable = (values >= style.start_above * top) & (states[:, ee_z] > 0.05)
+        pool = torch.nonzero(usable).flatten().numpy()
+        if len(pool) < len(members):
+            pool = torch.argsort(values, descending=True)[: len(members)].numpy()
+        chosen = _diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, len(members), rng)
+        q[members] = candidates[chosen]
+    if len(configs) > 1:  # moved objects: few sampled configurations may be near a placement's peak
+        peak[:] = peak.max()
+        q = _climb(feature, builder, q, obj, style.start_above * peak, style)
     paths = [[q[i].numpy().copy()] for i in range(count)]
     active = np.ones(count, bool)
     for _ in range(style.max_steps):
         q.requires_grad_(True)
-        value = feature(builder(q, obj if len(objects) else None), builder.layout)
+        value = feature(builder(q, obj), builder.layout)
         (grad,) = torch.autograd.grad(value.sum(), q)
         with torch.no_grad():
-            norm = grad.norm(dim=1, keepdim=True)
-            flat = norm[:, 0] < 1e-9
-            direction = -grad / norm.clamp(min=1e-9)
+            flat = grad.norm(dim=1) < 1e-9
+            direction = _descent(model, q.detach(), grad, style)
             wrong_way = torch.as_tensor(rng.random(count) < style.violation).unsqueeze(1)
             size = torch.where(wrong_way, -0.3 * style.step, style.step)
             step = size * direction + torch.as_tensor(rng.normal(0.0, style.noise, q.shape))
@@ -124,6 +199,7 @@ class SimulatedRecording:
     traces: list[np.ndarray]
     order: Order
     fmt: Format
+    objects: list[Objects]  # where the scene's objects were in each trace (as the annotations say)
 
 
 def simulate_recording(
@@ -136,14 +212,16 @@ def simulate_recording(
     seed: int,
     fmt: Format = Format.mcap,
     order: Order = Order.decreasing,
+    style: TeacherStyle | None = None,
 ) -> SimulatedRecording:
     """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
     from ferlctl import __version__
     from ferlctl.artefacts import sha256_path, staged_path
     from ferlctl.recordings.writers import Session, write_recording
 
-    objects = scene.objects if scene else {}
-    traces = simulate_traces(model, objects, gt, count, seed=seed)  # high -> low
+    placed = scene.trace_objects(count, seed) if scene else [{}] * count  # the scene's per_trace moves objects
+    style = style or TeacherStyle()
+    traces = simulate_traces(model, placed, gt, count, seed=seed, style=style)  # high -> low
     if order is Order.increasing:
         traces = [t[::-1] for t in traces]
     record = {
@@ -153,6 +231,7 @@ def simulate_recording(
         "seed": str(seed),
         "traces": str(count),
         "order": str(order),
+        "moves": str(style.moves),
         "robot": model.source,
         "urdf_sha256": model.urdf_sha256,
         "scene": scene.source or "" if scene else "",
@@ -164,8 +243,8 @@ def simulate_recording(
         hold=5,
         order=str(order),
         provenance=record,
-        objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
+        objects=[{k: list(v) for k, v in objects.items()} for objects in placed],
     )
     with staged_path(output) as target:
         write_recording(target, session, fmt)
-    return SimulatedRecording(output, traces, order, fmt)
+    return SimulatedRecording(output, traces, order, fmt, placed)

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 LAPTOP_SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
 
 
-def make_feature(directory: Path, seed: int, epochs: int = 3) -> Path:
+def make_feature(directory: Path, seed: int, epochs: int = 3, subspace: tuple[str, ...] = ("positions",)) -> Path:
     """Train a laptop feature on 4 simulated traces (positions subspace) and write it as a FEATURE_DIR."""
     model = RobotModel.load()
     objects = load_scene(LAPTOP_SCENE).objects
@@ -28,7 +28,7 @@ def make_feature(directory: Path, seed: int, epochs: int = 3) -> Path:
     starts = np.cumsum([0, *(len(t) for t in traces[:-1])])
     rows = {i: np.arange(s, s + len(t)) for i, (s, t) in enumerate(zip(starts, traces, strict=True))}
     data = StatesData(x, builder.layout, Order.decreasing, rows, {}, {"states": {"robot": None}})
-    options = LearnOptions(subspace=["positions"], seeds=(seed,), config=TrainConfig(epochs=epochs))
+    options = LearnOptions(subspace=list(subspace), seeds=(seed,), config=TrainConfig(epochs=epochs))
     (feature,) = learn_features(data, options)
     write_features(directory, [feature], data, options, 1, {"ferlctl_version": "test"})
     return directory

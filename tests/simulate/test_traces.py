@@ -54,3 +54,55 @@ def test_simulation_is_deterministic(tmp_path: Path) -> None:
         (record,) = [m for m in make_reader(handle).iter_metadata() if m.name == "ferlctl"]
     assert record.metadata["ground_truth"] == "coffee"
     assert record.metadata["seed"] == "2"
+
+
+def test_moved_objects_reach_the_states_through_the_annotations(tmp_path: Path) -> None:
+    from ferlctl.kinematics.states import build_states
+    from ferlctl.recordings import IngestOptions, ingest
+    from ferlctl.scene import load_scene
+    from ferlctl.simulate.traces import simulate_recording
+
+    scene_file = tmp_path / "moving.yaml"
+    scene_file.write_text(
+        "objects:\n  human: [-0.2, -0.5, 0.6]\n  laptop: [-0.8, 0.0, 0.0]\n"
+        "per_trace:\n  laptop:\n    x: [-0.8, -0.5]\n    y: [-0.3, 0.3]\n"
+    )
+    scene = load_scene(scene_file)
+    model = RobotModel.load()
+    recording = simulate_recording(tmp_path / "sim.mcap", model, scene, "laptop", 4, seed=1)
+    laptops = [o["laptop"] for o in recording.objects]
+    assert len(set(laptops)) == 4
+    assert all(-0.8 <= x <= -0.5 and -0.3 <= y <= 0.3 for x, y, _ in laptops)
+    # ingest with the scene file a lab would pass: the annotations' positions win, trace by trace
+    result = ingest([recording.path], IngestOptions(scene=scene))
+    meta = {"dataset": result.dataset, "traces": result.traces}
+    states = build_states(result.table, meta, model, scene, where="sim")
+    table = states.table.to_pandas()
+    layout = RawStateBuilder(model, ["human", "laptop"]).layout
+    for k, trace in table.groupby("trace"):
+        laptop = trace[["laptop.x", "laptop.y", "laptop.z"]].to_numpy()
+        assert (laptop == np.array(laptops[int(k)])).all()
+        assert (trace["human.x"] == -0.2).all()
+        value = BUILTIN["laptop"](torch.tensor(trace[layout.columns].to_numpy()), layout).numpy()
+        assert value[0] > 0.8 * 0.3  # starts above its own laptop, wherever it stands
+        assert value[-1] < 0.05 * 0.3
+
+
+def test_the_teacher_leaves_the_laptop_in_every_direction_not_only_sideways() -> None:
+    from ferlctl.simulate.traces import TeacherStyle, simulate_traces
+    from ferlctl.vocabulary import Moves
+
+    model = RobotModel.load()
+    objects = {"human": (-0.2, -0.5, 0.6), "laptop": (-0.8, 0.0, 0.0)}
+    builder = RawStateBuilder(model, list(objects))
+    xy = [builder.layout.columns.index(f"{model.ee_frame}.{a}") for a in "xy"]
+
+    def exits(moves: Moves) -> np.ndarray:
+        traces = simulate_traces(model, objects, "laptop", 10, seed=0, style=TeacherStyle(moves=moves))
+        ends = [builder.build(t[[0, -1]], np.array(list(objects.values())))[:, xy] for t in traces]
+        return np.array([end[1] - end[0] for end in ends])
+
+    # a hand moves the EE away radially; steepest descent in joint angles swings the base: sideways only
+    toward_base = [int(np.sum(np.abs(d[:, 0]) > np.abs(d[:, 1]))) for d in (exits(Moves.task), exits(Moves.joint))]
+    assert toward_base[0] >= 4  # 6 of 10 for this seed
+    assert toward_base[1] <= 1  # 1 of 10
