@@ -59,7 +59,7 @@ class Precision(StrEnum):
 
 
 class Moves(StrEnum):
-    """How the simulated teacher steps: the end effector's pose (a hand moving the arm) or joint angles."""
+    """How the simulated teacher steps: steepest in joint angles, or in the end effector's pose (a hand moving it)."""
 
-    task = "task"
     joint = "joint"
+    task = "task"

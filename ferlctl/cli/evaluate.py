@@ -86,21 +86,10 @@ def evaluate(
     write_report(output, report)
     doc = report.document
     above = doc["testset"]["above_table"] < doc["testset"]["states"]  # else the above-table column repeats MSE_norm
-    columns = (
-        "traces",
-        "n",
-        "MSE",
-        "MSE_norm",
-        "const 0",
-        "const mean",
-        "balanced",
-        "bal. 0",
-        *(("above",) if above else ()),
-    )
+    columns = ("traces", "n", "MSE", "MSE_norm", "const 0", "const mean", *(("above",) if above else ()))
     display.table(
         f"{gt}: {len(doc['features'])} feature(s) on {doc['testset']['states']} test states "
-        f"(clip {'on' if clip else 'off'}); n members, mean±SE; const: MSE of predicting 0 or the mean; "
-        "balanced: mean of the MSE where the ground truth is > 0 and where it is not (bal. 0: predicting 0)"
+        f"(clip {'on' if clip else 'off'}); n members, mean±SE; const: MSE of predicting 0 or the mean"
         + ("; above: MSE_norm with the EE above the table" if above else ""),
         columns,
         (
@@ -111,14 +100,17 @@ def evaluate(
                 _compact(g["all"]["mse_norm"]),
                 f"{g['all']['mse_zero']['mean']:.4f}",
                 f"{g['all']['mse_mean']['mean']:.4f}",
-                _compact(g["all"]["mse_balanced"]),
-                f"{g['all']['mse_balanced_zero']['mean']:.4f}",
                 *((f"{g['above_table']['mse_norm']['mean']:.4f}",) if above else ()),
             )
             for n, g in doc["groups"].items()
         ),
         right=columns,
     )
+    balanced = "; ".join(
+        f"{n} traces {_compact(g['all']['mse_balanced'])} ({g['all']['mse_balanced_zero']['mean']:.4f})"
+        for n, g in doc["groups"].items()
+    )
+    display.out.print(f"balanced MSE (mean of the MSE where the truth is > 0 and where not; predicting 0): {balanced}")
     for sentence in constant_warnings(doc):
         display.warning(sentence)
     display.out.print(f"report: {output / 'report.html'}")

@@ -28,8 +28,8 @@ def simulate_traces(
     ] = Order.decreasing,
     moves: Annotated[
         Moves,
-        typer.Option(help="Steepest descent in the end effector's pose (a hand guiding the arm) or in joint angles."),
-    ] = Moves.task,
+        typer.Option(help="Steepest descent in joint angles, or in the end effector's pose (a hand guiding the arm)."),
+    ] = Moves.joint,
     force: ForceOption = False,
 ) -> None:
     """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording.

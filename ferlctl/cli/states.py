@@ -40,6 +40,7 @@ def states(
     recorded = parameters(locals(), exclude=("traces", "force"))
     from ferlctl.artefacts import provenance, read_table, write_table
     from ferlctl.cli import display
+    from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.kinematics.states import build_states
     from ferlctl.runtime import set_threads
@@ -71,6 +72,10 @@ def states(
         f"robot: {model.name} ({model.source}), end effector {model.ee_frame}, objects: "
         f"{', '.join(layout['objects']) or 'none'}"
     )
+    derived = StateLayout.from_json(layout).derived_groups
+    if derived:
+        sizes = ", ".join(f"{name} ({len(columns)})" for name, columns in derived.items())
+        display.out.print(f"derived groups (computed when selected): {sizes}")
 
 
 def kinematics_check(

@@ -3,10 +3,10 @@
 Appendix "Protocols for Feature Trace Collection": start in diverse states where the feature is
 high and move the arm until it is near 0. Here the arm follows the ground truth's steepest descent
 through the differentiable kinematics, with human-like noise and occasional small steps the wrong
-way, all traces at once. By default the steps are steepest in the end effector's pose (position and
-orientation), as a hand guiding the arm moves it: steepest in joint angles (``Moves.joint``, the
-earlier teacher) swings the base joint, so every laptop trace left sideways and a feature learned
-from them was a ridge, not a bump. Deterministic for a seed. The traces are written as real
+way, all traces at once. Steepest in joint angles (``Moves.joint``, the default) swings the base
+joint, so every laptop trace leaves the laptop sideways and a feature learned from them is a ridge,
+not a bump; ``Moves.task`` steps steepest in the end effector's pose (position and orientation), as
+a hand guiding the arm moves it, and leaves in many directions. Deterministic for a seed. The traces are written as real
 recordings (ROS1 bag, rosbag2 or MCAP of JointState with annotations) so they take the same path
 through ``ferlctl ingest`` as a lab's recordings.
 """
@@ -45,13 +45,13 @@ class TeacherStyle:
     max_steps: int = 100
     candidates: int = 8192
     start_above: float = 0.92
-    moves: Moves = Moves.task
+    moves: Moves = Moves.joint
     task_step: float = 0.035  # metres of end-effector pose per sample (task moves); about step's reach
     rotation_scale: float = 0.1  # metres that one unit of rotation-matrix change counts as in the pose
 
 
 def _descent(model: RobotModel, q: torch.Tensor, grad: torch.Tensor, style: TeacherStyle) -> torch.Tensor:
-    """Per unit of ``style.step``: the descent direction of the teacher's moves (joint or task space)."""
+    """The descent direction per unit of ``style.step`` (so step * direction is one sample's move)."""
     if style.moves is Moves.joint:
         steepest: torch.Tensor = -grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-9)
         return steepest
