@@ -71,3 +71,10 @@ class Sampling(StrEnum):
 
     restarts = "restarts"  # local optima from the straight line plus noisy starts (spread rad on the inner knots)
     noise = "noise"  # the optimum plus N(0, spread^2) on every inner waypoint (the authors' gen='waypt')
+
+
+class Moves(StrEnum):
+    """How the simulated teacher steps: steepest in joint angles, or in the end effector's pose (a hand moving it)."""
+
+    joint = "joint"
+    task = "task"
