@@ -11,6 +11,8 @@
 | ``Stream.demos``    | ``numpy.default_rng([seed, 4])``       | which demonstrations a run uses, the    |
 |                     |                                        | simulated demonstrator's noise          |
 | ``Stream.irl``      | ``numpy.default_rng([seed, 5])``       | IRL pair order and induced-sample noise |
+| ``Stream.bootstrap``| ``numpy.default_rng([seed, 6])``       | a member's bootstrap resample of its    |
+|                     |                                        | traces                                  |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
 
@@ -36,6 +38,7 @@ class Stream(IntEnum):
     pushes = 3
     demos = 4
     irl = 5
+    bootstrap = 6
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:

@@ -84,6 +84,12 @@ def learn_feature(
     ] = _LEARN.equivalence_weight,
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    bootstrap: Annotated[
+        bool,
+        typer.Option(
+            "--bootstrap", help="Each seed trains on a resample of its traces (with replacement), for suggest-starts."
+        ),
+    ] = _LEARN.bootstrap,
     threads: ThreadsOption = None,
     force: ForceOption = False,
 ) -> None:
@@ -112,6 +118,7 @@ def learn_feature(
         selection_folds=selection_folds,
         repeat=equivalence_repeat,
         equivalence_weight=equivalence_weight,
+        bootstrap=bootstrap,
     )
     kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
     claim(output, kind, [states, subspace_from], force=force)

@@ -106,6 +106,13 @@ def choose_traces(data: StatesData, options: LearnOptions, seed: int) -> list[in
     return available
 
 
+def resample_traces(traces: list[int], seed: int) -> list[int]:
+    """A bootstrap resample of a member's traces (as many, drawn with replacement), so an ensemble's members
+    disagree where the traces leave the feature open."""
+    draw = rng(seed, Stream.bootstrap)
+    return sorted(int(t) for t in draw.choice(traces, size=len(traces), replace=True))
+
+
 @dataclass
 class Selection:
     """Subspace selection of one seed: the split, every candidate's held-out loss, and the choice."""
@@ -204,6 +211,8 @@ def learn_features(
     else:
         data.layout.select(options.subspace)  # unknown groups fail here, before any training
         groups_by_seed = {seed: list(options.subspace) for seed in options.seeds}
+    if options.bootstrap:  # after selection, which splits distinct traces
+        traces_by_seed = {seed: resample_traces(traces, seed) for seed, traces in traces_by_seed.items()}
     learned: list[LearnedFeature] = []
     for groups in sorted({tuple(g) for g in groups_by_seed.values()}):
         seeds = [s for s in options.seeds if tuple(groups_by_seed[s]) == groups]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
 from ferlctl.errors import UsageError
@@ -65,6 +66,7 @@ class LearnOptions:
     selection_folds: int = 2  # 1: the paper's single split; 2: the halves also swap roles, scores averaged
     repeat: int = 5  # copies of every start-start / end-end tuple
     equivalence_weight: float = 10.0
+    bootstrap: bool = False  # each member trains on a resample (with replacement) of its traces
 
     def __post_init__(self) -> None:
         if self.selection_epochs < 1:
@@ -84,3 +86,28 @@ class LearnOptions:
             raise UsageError("give one or more distinct seeds", parameter="seeds", value=list(self.seeds))
         if not self.candidates:
             raise UsageError("name at least one candidate subspace", parameter="candidates", value=[])
+
+
+class StartScore(StrEnum):
+    """How suggest-starts scores a candidate start: by the ensemble's disagreement, its confusion, or at random."""
+
+    disagreement = "disagreement"  # standard deviation of the members' values
+    weighted = "weighted"  # disagreement x mean: where the members disagree and expect the feature expressed
+    confusion = "confusion"  # 0.5 - |mean - 0.5|: the ensemble cannot say high or low
+    random = "random"  # the baseline: no model of what is informative
+
+
+@dataclass(frozen=True)
+class SuggestOptions:
+    """How many starts to suggest, how to score candidates, and over how many top candidates to spread them."""
+
+    k: int = 5
+    score: StartScore = StartScore.disagreement
+    pool: float = 0.1  # the k picks spread over this top fraction of the candidates (at least k of them)
+    seed: int = 0  # the random score's draw
+
+    def __post_init__(self) -> None:
+        if self.k < 1:
+            raise UsageError("suggest at least one start", parameter="k", value=self.k)
+        if not (math.isfinite(self.pool) and 0 < self.pool <= 1):
+            raise UsageError("must be a fraction in (0, 1]", parameter="pool", value=self.pool)

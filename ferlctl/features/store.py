@@ -68,6 +68,7 @@ def feature_document(
             "equivalence_weight": options.equivalence_weight,
             "selection_epochs": options.selection_epochs,
             "selection_folds": options.selection_folds,
+            "bootstrap": options.bootstrap,
             "threads": threads,
             "dtype": "float32",
         },
