@@ -18,7 +18,9 @@ def simulate_traces(
     ],
     gt: GtOption,
     scene: SceneOption = None,
-    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of traces.")] = 20,
+    count: Annotated[
+        int | None, typer.Option("-n", metavar="N", help="Number of traces (default 20; with --starts, all of them).")
+    ] = None,
     fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
     seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of starts, noise and violations.")] = 0,
     robot: RobotOption = None,
@@ -26,23 +28,41 @@ def simulate_traces(
     order: Annotated[
         Order, typer.Option(help="Write traces high->low (decreasing, the paper's protocol) or low->high.")
     ] = Order.decreasing,
+    starts: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE",
+            help="Start the traces at these configurations (suggest-starts output by rank, or a states or pairs "
+            "Parquet's joint columns); the teacher then rates each trace's start and end.",
+        ),
+    ] = None,
     force: ForceOption = False,
 ) -> None:
     """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording."""
     from ferlctl.cli import display
+    from ferlctl.features.suggest import read_starts
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
     from ferlctl.simulate.traces import simulate_recording
 
-    claim(output, "ferlctl.recording", [scene, urdf], force=force)
+    claim(output, "ferlctl.recording", [scene, urdf, starts], force=force)
     set_threads(1)
     model = RobotModel.load(robot, urdf)
+    given = read_starts(starts, model.joint_names, count) if starts is not None else None
     result = simulate_recording(
-        output, model, load_scene(scene) if scene else None, gt, count, seed=seed, fmt=fmt, order=order
+        output,
+        model,
+        load_scene(scene) if scene else None,
+        gt,
+        20 if count is None else count,
+        seed=seed,
+        fmt=fmt,
+        order=order,
+        starts=given,
     )
     lengths = [len(t) for t in result.traces]
     display.out.print(
         f"{output}: {len(lengths)} simulated {gt} traces ({order}), {min(lengths)}-{max(lengths)} states each, "
-        f"{fmt} with /ferl/annotations"
+        f"{fmt} with /ferl/annotations" + (f"; started at {starts}, start and end rated" if starts else "")
     )

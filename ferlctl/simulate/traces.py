@@ -25,6 +25,7 @@ from ferlctl.vocabulary import Format, Order
 
 if TYPE_CHECKING:
 
+    from ferlctl.features.suggest import Starts
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
 
@@ -40,6 +41,7 @@ class TeacherStyle:
     max_steps: int = 100
     candidates: int = 8192
     start_above: float = 0.92
+    min_steps: int = 0  # steps taken even where the feature is already low (a start the person was asked for)
 
 
 def _ee_columns(builder: RawStateBuilder) -> list[int]:
@@ -60,6 +62,41 @@ def _diverse(points: np.ndarray, pool: np.ndarray, count: int, rng: np.random.Ge
     return result
 
 
+def _survey(
+    builder: RawStateBuilder, obj: torch.Tensor, gt: str, style: TeacherStyle, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The teacher's look around: uniform configurations, their raw states and ground-truth values."""
+    with torch.no_grad():
+        candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(builder.layout.joints))))
+        states = builder(candidates, obj if len(obj) else None)
+        values = resolve(gt)(states, builder.layout)
+    if float(values.max()) <= 0:
+        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
+        raise UsageError(msg)
+    return candidates, states, values
+
+
+def _check_starts(starts: np.ndarray, joints: int) -> None:
+    if starts.ndim != 2 or starts.shape[1] != joints or not np.isfinite(starts).all():
+        msg = f"need finite start configurations of {joints} joint angles, got an array of shape {starts.shape}"
+        raise UsageError(msg, parameter="starts")
+
+
+def rate_traces(
+    model: RobotModel, objects: Objects, gt: str, traces: list[np.ndarray], *, seed: int, style: TeacherStyle
+) -> list[tuple[float, float]]:
+    """The teacher's (start, end) ratings of its traces on the paper's 0-10 scale, as labels in [0, 1]: the
+    ground truth relative to the highest value it saw in its look around (the same draw as its traces')."""
+    builder = RawStateBuilder(model, list(objects))
+    obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
+    _, _, values = _survey(builder, obj, gt, style, seeded_rng(seed))
+    ends = torch.as_tensor(np.array([[t[0], t[-1]] for t in traces]).reshape(-1, len(model.joint_names)))
+    with torch.no_grad():
+        rated = resolve(gt)(builder(ends, obj if len(objects) else None), builder.layout) / values.max()
+    tenths = np.round(10 * rated.clamp(0.0, 1.0).numpy()).reshape(-1, 2) / 10
+    return [(float(a), float(b)) for a, b in tenths]
+
+
 def simulate_traces(
     model: RobotModel,
     objects: Objects,
@@ -68,9 +105,14 @@ def simulate_traces(
     *,
     seed: int,
     style: TeacherStyle | None = None,
+    starts: np.ndarray | None = None,
 ) -> list[np.ndarray]:
-    """``count`` joint-space traces from high to low ground-truth value (high first)."""
+    """``count`` joint-space traces from high to low ground-truth value (high first), from the teacher's own
+    diverse starts or, given ``starts`` (count, J), from those configurations."""
     style = style or TeacherStyle()
+    if starts is not None:
+        count = len(starts)
+        _check_starts(starts, len(model.joint_names))
     if count < 1:
         raise UsageError("simulate at least one trace", parameter="count", value=count)
     feature = resolve(gt)
@@ -78,22 +120,19 @@ def simulate_traces(
     obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
     ee_z = builder.layout.columns.index(f"{model.ee_frame}.z")
     rng = seeded_rng(seed)
-    with torch.no_grad():
-        candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(model.joint_names))))
-        states = builder(candidates, obj if len(objects) else None)
-        values = feature(states, builder.layout)
+    candidates, states, values = _survey(builder, obj, gt, style, rng)
     peak = float(values.max())
-    if peak <= 0:
-        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
-        raise UsageError(msg)
     usable = (values >= style.start_above * peak) & (states[:, ee_z] > 0.05)
     pool = torch.nonzero(usable).flatten().numpy()
     if len(pool) < count:
         pool = torch.argsort(values, descending=True)[: max(count, 1)].numpy()
-    q = candidates[_diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, count, rng)].clone()
+    if starts is None:
+        q = candidates[_diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, count, rng)].clone()
+    else:
+        q = torch.as_tensor(starts, dtype=torch.float64).clone()
     paths = [[q[i].numpy().copy()] for i in range(count)]
     active = np.ones(count, bool)
-    for _ in range(style.max_steps):
+    for walked in range(style.max_steps):
         q.requires_grad_(True)
         value = feature(builder(q, obj if len(objects) else None), builder.layout)
         (grad,) = torch.autograd.grad(value.sum(), q)
@@ -105,7 +144,7 @@ def simulate_traces(
             size = torch.where(wrong_way, -0.3 * style.step, style.step)
             step = size * direction + torch.as_tensor(rng.normal(0.0, style.noise, q.shape))
             q = (q + step).detach()
-            done = (value / peak < style.stop_below) | flat
+            done = ((value / peak < style.stop_below) | flat) & (walked >= style.min_steps)
         for i in np.flatnonzero(active):
             if done[i]:
                 active[i] = False
@@ -136,27 +175,38 @@ def simulate_recording(
     seed: int,
     fmt: Format = Format.mcap,
     order: Order = Order.decreasing,
+    starts: Starts | None = None,
 ) -> SimulatedRecording:
-    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
+    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations.
+
+    From given ``starts`` the person cannot begin where the feature is highest, so, as the paper allows for
+    such traces, it rates every trace's start and end (0-10, written as labels in [0, 1]).
+    """
     from ferlctl import __version__
     from ferlctl.artefacts import sha256_path, staged_path
     from ferlctl.recordings.writers import Session, write_recording
 
     objects = scene.objects if scene else {}
-    traces = simulate_traces(model, objects, gt, count, seed=seed)  # high -> low
+    style = TeacherStyle(min_steps=2) if starts is not None else TeacherStyle()
+    q = starts.q if starts is not None else None
+    traces = simulate_traces(model, objects, gt, count, seed=seed, style=style, starts=q)  # high -> low
+    labels = rate_traces(model, objects, gt, traces, seed=seed, style=style) if starts is not None else []
     if order is Order.increasing:
         traces = [t[::-1] for t in traces]
+        labels = [(end, start) for start, end in labels]
     record = {
         "stage": "simulate traces",
         "ferlctl_version": __version__,
         "ground_truth": gt,
         "seed": str(seed),
-        "traces": str(count),
+        "traces": str(len(traces)),
         "order": str(order),
         "robot": model.source,
         "urdf_sha256": model.urdf_sha256,
         "scene": scene.source or "" if scene else "",
         "scene_sha256": sha256_path(Path(scene.source)) if scene and scene.source else "",
+        "starts": str(starts.path) if starts else "",
+        "starts_sha256": sha256_path(starts.path) if starts else "",
     }
     session = Session(
         traces,
@@ -165,6 +215,8 @@ def simulate_recording(
         order=str(order),
         provenance=record,
         objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
+        start_labels=[start for start, _ in labels],
+        end_labels=[end for _, end in labels],
     )
     with staged_path(output) as target:
         write_recording(target, session, fmt)
