@@ -6,6 +6,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator, Mapping
@@ -200,6 +201,9 @@ def artefact_kind(path: Path) -> str | None:
         if path.suffix == ".json":
             schema = json.loads(path.read_text()).get("schema")
             return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None
+        if path.suffix == ".html":  # a page that states its kind in its head
+            found = re.search(rb'<meta name="ferlctl-artefact" content="(ferlctl\.[a-z.-]+)"', path.read_bytes()[:4096])
+            return found.group(1).decode() if found else None
         if path.suffix == ".parquet":
             metadata = pq.read_schema(path).metadata or {}
             stage = json.loads(metadata.get(b"ferlctl.provenance", b"{}")).get("stage")

@@ -15,7 +15,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from ferlctl import __version__
-from ferlctl.cli import corrections, evaluate, features, ingest, irl, reward, simulate, states
+from ferlctl.cli import corrections, evaluate, features, ingest, irl, reward, simulate, states, suggest
 from ferlctl.cli.options import flag, render_message, render_value
 from ferlctl.errors import FerlError
 
@@ -67,6 +67,7 @@ COMMANDS: list[tuple[typer.Typer, str, Callable[..., None]]] = [
     (app, "learn-feature", features.learn_feature),
     (app, "show", features.show),
     (app, "apply", features.apply),
+    (app, "suggest-starts", suggest.suggest_starts),
     (app, "testset", evaluate.testset),
     (app, "evaluate", evaluate.evaluate),
     (simulate_app, "traces", simulate.simulate_traces),

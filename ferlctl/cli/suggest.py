@@ -1,0 +1,72 @@
+"""``ferlctl suggest-starts``: where to ask the person for the next traces (ensemble disagreement)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ferlctl.cli.options import ForceOption, claim, parameters
+from ferlctl.features.options import StartScore, SuggestOptions
+
+_SUGGEST = SuggestOptions()
+
+
+def suggest_starts(
+    feature_dir: Annotated[
+        Path,
+        typer.Argument(
+            metavar="ENSEMBLE", help="An ensemble folder from `ferlctl learn-feature --seeds` (or one FEATURE_DIR)."
+        ),
+    ],
+    candidates: Annotated[
+        Path, typer.Option(metavar="STATES", help="Candidate start states, e.g. from `ferlctl testset --above-table`.")
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="FILE", help="Starts Parquet to write (ranked picks).")
+    ],
+    k: Annotated[int, typer.Option("-k", metavar="K", help="Number of starts to suggest.")] = _SUGGEST.k,
+    score: Annotated[
+        StartScore,
+        typer.Option(help="disagreement (std of the members), confusion (0.5 - |mean - 0.5|) or random."),
+    ] = _SUGGEST.score,
+    pool: Annotated[
+        float, typer.Option(metavar="FRACTION", help="Spread the picks over this top fraction of the candidates.")
+    ] = _SUGGEST.pool,
+    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the random score.")] = _SUGGEST.seed,
+    figure: Annotated[
+        Path | None, typer.Option(metavar="FILE", help="Figure page to write (default: the output with .html).")
+    ] = None,
+    force: ForceOption = False,
+) -> None:
+    """Suggest start configurations for new traces where an ensemble of learned features disagrees."""
+    recorded = parameters(locals(), exclude=("feature_dir", "candidates", "force", "figure"))
+    from ferlctl.cli import display
+    from ferlctl.features.suggest import suggest_starts as run_suggest
+    from ferlctl.features.suggest import write_suggestion
+    from ferlctl.runtime import set_threads
+
+    options = SuggestOptions(k=k, score=score, pool=pool, seed=seed)
+    page = figure if figure is not None else output.with_suffix(".html")
+    claim(output, "ferlctl.suggest-starts", [feature_dir, candidates], force=force)
+    claim(page, "ferlctl.starts-figure", [feature_dir, candidates, output], force=force)
+    set_threads(1)
+    with display.progress_bar("suggesting") as bar:
+        suggestion = run_suggest(feature_dir, candidates, options, recorded, bar)
+    write_suggestion(output, page, suggestion)
+    table = suggestion.table
+    display.table(
+        f"{output}: {table.num_rows} starts by {score} among {suggestion.metadata['starts']['candidates']['states']} "
+        f"candidates; figure {page}",
+        ("rank", "score", "disagreement", "mean", "EE x", "EE y", "EE z"),
+        (
+            (
+                str(r["rank"]),
+                *(f"{r[c]:.4f}" for c in ("score", "disagreement", "mean")),
+                *(f"{r[c]:.3f}" for c in ("ee.x", "ee.y", "ee.z")),
+            )
+            for r in table.to_pylist()
+        ),
+        right=("rank", "score", "disagreement", "mean", "EE x", "EE y", "EE z"),
+    )

@@ -1,0 +1,314 @@
+"""The suggest-starts stage: ask the person for traces starting where an ensemble of learned features disagrees.
+
+The paper's discussion (after Reddy et al. 2019): fit an ensemble of features, then query new traces
+from states where it disagrees. A feature is defined only up to monotone rescaling, so every member's
+raw output is first min-max normalised over the candidates; a candidate's disagreement is the standard
+deviation of the members' values there, its confusion 0.5 - |mean - 0.5|. The k picks are spread over
+the top-scoring candidates by greedy farthest-point choice on the end effector's position, so that one
+round does not ask k times for nearly the same trace. Out: the picks as a starts Parquet (which
+``simulate_recording`` and a lab's teaching session start from) and an HTML figure.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+import torch
+
+from ferlctl.artefacts import atomic_path, provenance, read_table, write_table
+from ferlctl.errors import ArtefactError, FeatureError, UsageError
+from ferlctl.features.options import StartScore, SuggestOptions
+from ferlctl.features.store import load_features
+from ferlctl.kinematics.states import read_states
+from ferlctl.progress import SILENT
+from ferlctl.seeding import rng
+
+if TYPE_CHECKING:
+    from ferlctl.features.store import LoadedFeature
+    from ferlctl.kinematics.states import States
+    from ferlctl.progress import Progress
+
+STARTS_SCHEMA = "ferlctl.starts"
+#: How the figure page names its kind, for replacing it on a rerun (see ``ferlctl.artefacts.artefact_kind``).
+FIGURE_KIND = "ferlctl.starts-figure"
+EE_COLUMNS = ("ee.x", "ee.y", "ee.z")
+
+
+@dataclass(frozen=True)
+class Starts:
+    """Start configurations (n, J) in rad, in the order to use them, and the file they came from."""
+
+    q: np.ndarray
+    joints: list[str]
+    path: Path
+
+
+def read_starts(path: Path, joints: list[str], count: int | None = None) -> Starts:
+    """Start configurations from a starts Parquet (by rank), a states Parquet (its joint columns, in row
+    order) or a pairs Parquet (its ``start.<joint>`` columns); the first ``count`` of them when given."""
+    table, _ = read_table(path, "starts")
+    names = table.column_names
+    if all(j in names for j in joints):
+        columns = list(joints)
+    elif all(f"start.{j}" in names for j in joints):
+        columns = [f"start.{j}" for j in joints]
+    else:
+        msg = f"{path}: holds neither the joint columns {', '.join(joints[:2])}, ... nor start.<joint> columns"
+        raise ArtefactError(msg)
+    q = np.column_stack([table.column(c).to_numpy() for c in columns]).astype(np.float64)
+    if not len(q):
+        msg = f"{path}: holds no start configurations"
+        raise ArtefactError(msg)
+    if not np.isfinite(q).all():
+        msg = f"{path}: row {int(np.argwhere(~np.isfinite(q))[0][0])} holds a non-finite joint angle"
+        raise ArtefactError(msg)
+    if "rank" in names:
+        q = q[np.argsort(table.column("rank").to_numpy(), kind="stable")]
+    if count is not None and not 1 <= count <= len(q):
+        msg = f"{path} holds {len(q)} start configurations; choose between 1 and {len(q)} of them"
+        raise UsageError(msg, parameter="count", value=count)
+    return Starts(q[:count], list(joints), Path(path))
+
+
+def normalised_values(features: list[LoadedFeature], candidates: States) -> np.ndarray:
+    """Every member's raw output on the candidates, min-max normalised over them: (members, candidates).
+
+    A member constant over the candidates has no opinion and is 0 everywhere.
+    """
+    rows = []
+    for feature in features:
+        x = torch.as_tensor(candidates.select(feature.columns), dtype=torch.float32)
+        with torch.no_grad():
+            raw = feature.module.raw(x).double().numpy()
+        span = float(raw.max() - raw.min())
+        rows.append((raw - raw.min()) / span if span > 0 else np.zeros_like(raw))
+    return np.stack(rows)
+
+
+def start_scores(values: np.ndarray, score: StartScore, seed: int) -> dict[str, np.ndarray]:
+    """Per candidate: the members' mean, their disagreement (standard deviation), and the chosen score
+    (higher is more informative)."""
+    mean, spread = values.mean(axis=0), values.std(axis=0)
+    if score is StartScore.disagreement:
+        chosen = spread
+    elif score is StartScore.weighted:
+        chosen = spread * mean
+    elif score is StartScore.confusion:
+        chosen = 0.5 - np.abs(mean - 0.5)
+    else:
+        chosen = rng(seed).random(values.shape[1])
+    return {"score": chosen, "disagreement": spread, "mean": mean}
+
+
+def spread_picks(scores: np.ndarray, points: np.ndarray, k: int, pool: float) -> np.ndarray:
+    """k candidates in pick order: the best score first, then each time the one of the top ``pool`` fraction
+    farthest from those already picked (greedy farthest-point on ``points``)."""
+    order = np.argsort(-scores, kind="stable")
+    top = order[: max(k, math.ceil(pool * len(scores)))]
+    chosen = [0]
+    distance = np.linalg.norm(points[top] - points[top[0]], axis=1)
+    for _ in range(k - 1):
+        distance[chosen] = -1.0
+        chosen.append(int(np.argmax(distance)))
+        distance = np.minimum(distance, np.linalg.norm(points[top] - points[top[chosen[-1]]], axis=1))
+    picks: np.ndarray = top[chosen]
+    return picks
+
+
+@dataclass
+class Suggestion:
+    """Suggested starts: the ranked table with its metadata, and what the figure page shows."""
+
+    table: pa.Table
+    metadata: dict[str, Any]
+    points: np.ndarray
+    scores: dict[str, np.ndarray]
+    picks: np.ndarray
+    candidates: States
+    features: list[LoadedFeature]
+
+    def page(self) -> str:
+        """The figure page (drawn on demand: a study loop needs only the table)."""
+        return starts_page(self.points, self.scores, self.picks, self.candidates, self.features, self.metadata)
+
+
+def suggest_starts(
+    feature_path: Path,
+    candidates_path: Path,
+    options: SuggestOptions,
+    parameters: dict[str, Any],
+    progress: Progress = SILENT,
+) -> Suggestion:
+    """Score every candidate start by the ensemble at ``feature_path`` and pick k informative, spread-out ones."""
+    features = load_features([feature_path])
+    if len(features) < 2 and options.score is StartScore.disagreement:
+        msg = f"{feature_path}: one feature cannot disagree with itself; give an ensemble (several `seeds`)"
+        raise FeatureError(msg)
+    candidates = read_states(candidates_path, "candidate states")
+    joints = list(candidates.layout.joints)
+    if not joints:
+        msg = f"{candidates_path}: the candidate states hold no joint angles to start from"
+        raise ArtefactError(msg)
+    if len(candidates.x) < options.k:
+        msg = f"{candidates_path} holds {len(candidates.x)} candidate states, fewer than the starts asked for"
+        raise UsageError(msg, parameter="k", value=options.k)
+    progress.start("scoring candidates", 1)
+    ee = candidates.layout.ee_frame
+    points = candidates.select([f"{ee}.{a}" for a in "xyz"])
+    values = normalised_values(features, candidates)
+    scores = start_scores(values, options.score, options.seed)
+    picks = spread_picks(scores["score"], points, options.k, options.pool)
+    progress.advance(1)
+    columns: dict[str, Any] = {
+        "rank": pa.array(np.arange(1, len(picks) + 1, dtype=np.int32)),
+        "candidate": pa.array(picks.astype(np.int64)),
+        **{name: pa.array(scores[name][picks]) for name in ("score", "disagreement", "mean")},
+        **{j: pa.array(candidates.column(j)[picks]) for j in joints},
+        **{name: pa.array(points[picks, i]) for i, name in enumerate(EE_COLUMNS)},
+    }
+    table = pa.table(columns)
+    record = provenance("suggest-starts", [feature_path, candidates_path], parameters)
+    metadata = {
+        "starts": {
+            "schema": STARTS_SCHEMA,
+            "schema_version": 1,
+            "score": str(options.score),
+            "k": options.k,
+            "pool": options.pool,
+            "seed": options.seed,
+            "members": [str(f.path) for f in features],
+            "candidates": {"path": str(candidates_path), "states": len(candidates.x)},
+            "joints": joints,
+            "units": "rad",
+            "ee_frame": ee,
+            "normalisation": "each member min-max over the candidates",
+            "scores": {name: _summary(values_) for name, values_ in scores.items()},
+        },
+        "provenance": record,
+    }
+    return Suggestion(table, metadata, points, scores, picks, candidates, features)
+
+
+def _summary(values: np.ndarray) -> dict[str, float]:
+    return {"min": float(values.min()), "median": float(np.median(values)), "max": float(values.max())}
+
+
+def write_suggestion(output: Path, figure: Path, suggestion: Suggestion) -> None:
+    """The starts Parquet and its figure page, each written atomically."""
+    page = suggestion.page()  # drawn before anything is written
+    write_table(output, suggestion.table, suggestion.metadata)
+    with atomic_path(figure) as tmp:
+        tmp.write_text(page)
+
+
+# --- the figure ----------------------------------------------------------------------------------------
+
+
+def _traces(features: list[LoadedFeature]) -> list[np.ndarray]:
+    """EE paths of every training trace of the ensemble (once each), when the states are still there."""
+    from ferlctl.evaluate.scoring import training_traces
+
+    seen: dict[bytes, np.ndarray] = {}
+    for feature in features:
+        for line in training_traces(feature) or []:
+            seen.setdefault(line.tobytes(), line)
+    return list(seen.values())
+
+
+def starts_figure(
+    points: np.ndarray,
+    scores: np.ndarray,
+    picks: np.ndarray,
+    objects: dict[str, np.ndarray],
+    traces: list[np.ndarray],
+    score_name: str,
+) -> str:
+    """Top (xy) and side (xz) views of the candidates' EE positions coloured by score, the picks numbered by
+    rank, the scene objects and the ensemble's training traces."""
+    import matplotlib as mpl
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ferlctl.evaluate.report import CMAP, _png
+
+    figure, axes = plt.subplots(1, 2, figsize=(12.5, 5.4), constrained_layout=True)
+    order = np.argsort(scores, kind="stable")  # high scores drawn last, on top
+    for ax, (u, v) in zip(axes, ((0, 1), (0, 2)), strict=True):
+        image = ax.scatter(points[order, u], points[order, v], c=scores[order], s=9, cmap=CMAP, linewidths=0)
+        for line in traces:
+            ax.plot(line[:, u], line[:, v], color="crimson", linewidth=1, alpha=0.8)
+            ax.plot(line[0, u], line[0, v], "o", color="crimson", markersize=3)
+        for name, xyz in objects.items():
+            ax.plot(xyz[u], xyz[v], marker="X", markersize=11, color="white", markeredgecolor="black")
+            ax.annotate(name, (xyz[u], xyz[v]), xytext=(6, 6), textcoords="offset points", fontsize=9)
+        ax.scatter(points[picks, u], points[picks, v], s=160, facecolors="none", edgecolors="black", linewidths=2)
+        for rank, pick in enumerate(picks, 1):
+            ax.annotate(str(rank), (points[pick, u], points[pick, v]), xytext=(7, -12), textcoords="offset points")
+        ax.set_xlabel("EE x (m)")
+        ax.set_ylabel(f"EE {'xyz'[v]} (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title("top view (xy)" if v == 1 else "side view (xz)", fontsize=11)
+    figure.colorbar(image, ax=axes, shrink=0.85, label=f"score: {score_name}")
+    return str(_png(figure))
+
+
+def starts_page(
+    points: np.ndarray,
+    scores: dict[str, np.ndarray],
+    picks: np.ndarray,
+    candidates: States,
+    features: list[LoadedFeature],
+    metadata: dict[str, Any],
+) -> str:
+    """One self-contained page: the figure, the picks, and where they came from."""
+    from ferlctl.evaluate.report import scene_objects
+
+    starts, record = metadata["starts"], metadata["provenance"]
+    image = starts_figure(points, scores["score"], picks, scene_objects(candidates), _traces(features), starts["score"])
+    rows = "".join(
+        f"<tr><td>{rank}</td><td>{pick}</td><td>{scores['score'][pick]:.4f}</td>"
+        f"<td>{scores['disagreement'][pick]:.4f}</td><td>{scores['mean'][pick]:.4f}</td>"
+        f"<td>{points[pick, 0]:.3f}</td><td>{points[pick, 1]:.3f}</td><td>{points[pick, 2]:.3f}</td></tr>"
+        for rank, pick in enumerate(picks, 1)
+    )
+    inputs = "".join(
+        f"<tr><td><code>{html.escape(i['path'])}</code></td><td><code>{i['sha256']}</code></td></tr>"
+        for i in record["inputs"]
+    )
+    settings = ", ".join(
+        f"{html.escape(str(k))}={html.escape(str(v))}" for k, v in sorted(record["parameters"].items())
+    )
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="ferlctl-artefact" content="{FIGURE_KIND}">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'">
+<title>ferlctl suggested starts</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 1.5rem auto; padding: 0 1rem; color: #222; max-width: 1320px; }}
+table {{ border-collapse: collapse; font-size: 0.85rem; margin: 0.5rem 0 1rem; }}
+td, th {{ border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: right; }}
+img {{ max-width: 100%; }} .note {{ font-size: 0.9rem; color: #555; }}
+</style></head>
+<body>
+<h1>Suggested trace starts ({html.escape(starts["score"])})</h1>
+<p class="note">{len(features)} member(s) scored {starts["candidates"]["states"]} candidate states; each member's
+output was min-max normalised over the candidates (a feature means the same up to monotone rescaling). Disagreement:
+the standard deviation of the members' values; confusion: 0.5 - |mean - 0.5|. The {len(picks)} picks (circled,
+numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: the best first, then each
+the one farthest from those before (end-effector position). Red: the ensemble's training traces (dot at the
+start).</p>
+<figure><img alt="candidates coloured by score, picks numbered" src="data:image/png;base64,{image}"></figure>
+<table><tr><th>rank</th><th>candidate</th><th>score</th><th>disagreement</th><th>mean</th>
+<th>EE x</th><th>EE y</th><th>EE z</th></tr>{rows}</table>
+<h2>Provenance</h2>
+<p class="note">ferlctl {html.escape(record["ferlctl_version"])}; {settings}</p>
+<table>{inputs}</table>
+</body></html>
+"""

@@ -1,0 +1,77 @@
+"""ferlctl suggest-starts and simulate traces --starts on the small real chain: picks, figure, reruns, errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from ferlctl.artefacts import artefact_kind, provenance, write_table
+from ferlctl.evaluate import testset
+from ferlctl.kinematics.model import RobotModel
+from ferlctl.recordings import IngestOptions, ingest
+from ferlctl.scene import load_scene
+from tests.cli.conftest import SCENE
+from tests.conftest import assert_user_error, run_cli, validate_artefact
+
+
+@pytest.fixture(scope="module")
+def candidates(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """What `ferlctl testset --above-table -n 300` writes, made in-process (the CLI is tested elsewhere)."""
+    path = tmp_path_factory.mktemp("candidates") / "candidates.parquet"
+    drawn = testset.testset_states(RobotModel.load(), load_scene(SCENE).objects, 300, seed=4, above_table=True)
+    write_table(path, drawn.table, {**drawn.metadata, "provenance": provenance("testset", [], {})})
+    return path
+
+
+def test_suggested_starts_are_ranked_drawn_and_taught_from(
+    chain: dict[str, Path], candidates: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "starts.parquet"
+    args = ("suggest-starts", chain["ensemble"], "--candidates", candidates, "-k", "3", "-o", out)
+    result = run_cli(*args)
+    assert result.code == 0, result.stderr
+    doc = validate_artefact(out, "starts.schema.json")
+    table = pq.read_table(out).to_pandas()
+    assert list(table["rank"]) == [1, 2, 3]
+    assert table["score"].iloc[0] == doc["starts"]["scores"]["score"]["max"]  # type: ignore[index]
+    assert table["candidate"].nunique() == 3
+    assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
+    assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
+    recording = tmp_path / "asked.mcap"
+    taught = run_cli(
+        "simulate", "traces", "--gt", "laptop", "--scene", SCENE, "--starts", out, "-n", "2", "-o", recording
+    )
+    assert taught.code == 0, taught.stderr
+    traces = ingest([recording], IngestOptions(scene=load_scene(SCENE)))
+    assert len(traces.traces) == 2
+    assert all(0 <= t["start_label"] <= 1 and t["end_label"] == 0 for t in traces.traces)  # rated by the teacher
+    frame = traces.table.to_pandas()
+    joints = list(traces.dataset["joints"])
+    first = frame[(frame.trace == 1) & (frame.step == 0)][joints].to_numpy()
+    assert first == pytest.approx(table[joints].iloc[[1]].to_numpy())  # rank 2 starts trace 1
+
+
+@pytest.mark.slow
+def test_reruns_and_bad_requests(chain: dict[str, Path], candidates: Path, tmp_path: Path) -> None:
+    out = tmp_path / "s.parquet"
+    args = ("suggest-starts", chain["ensemble"], "--candidates", candidates, "-k", "2", "-o", out)
+    assert run_cli(*args).code == 0
+    again = run_cli(*args)  # both outputs are ferlctl's own: replaced
+    assert again.code == 0
+    assert "replaced the existing" in again.stderr, again.stderr
+    out.unlink()
+    (tmp_path / "s.html").unlink()
+
+    member = chain["ensemble"] / "seed-0"
+    single = run_cli("suggest-starts", member, "--candidates", candidates, "-o", out)
+    assert_user_error(single, 1, "cannot disagree with itself", "--seeds")
+    too_many = run_cli("suggest-starts", chain["ensemble"], "--candidates", candidates, "-k", "301", "-o", out)
+    assert_user_error(too_many, 2, "-k 301", "300 candidate states")
+    pq.write_table(pa.table({"x": [1.0]}), tmp_path / "plain.parquet")
+    simulate = ("simulate", "traces", "--gt", "laptop", "--scene", SCENE, "-o", tmp_path / "r.mcap", "--starts")
+    assert_user_error(run_cli(*simulate, tmp_path / "plain.parquet"), 1, "plain.parquet", "j2s7s300_joint_1")
+    assert_user_error(run_cli(*simulate, candidates, "-n", "301"), 2, "-n 301", "choose between 1 and 300")
+    assert not [p.name for p in (out, tmp_path / "s.html", tmp_path / "r.mcap") if p.exists()]
