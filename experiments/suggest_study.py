@@ -1,0 +1,384 @@
+"""Asking for informative traces (issue 14): do suggested starts teach a feature with fewer traces?
+
+Per ground truth and seed, the simulated teacher first gives START traces of its own choosing (the
+protocol: diverse starts where the feature is high). Then, in rounds of ROUND traces until TOTAL, an
+ensemble of MEMBERS features is trained on the traces so far, ``suggest-starts`` picks the next starts
+among CANDIDATES uniform configurations with the end effector above the table, and the teacher gives
+traces from there (rating each start and end, as the paper allows for traces that cannot start at 1).
+Arms: ``disagreement`` (the ensemble's spread) against ``random`` candidates, with the same teacher
+noise, candidates and member seeds in both (common random numbers); plus the teacher's own TOTAL traces.
+Every count is scored by the mean raw MSE (clipped to [0, 1]) of the ensemble's members on TEST uniform
+test states, the project's evaluation. Each step is the library call behind a ferlctl command
+(simulate traces, ingest, states, learn-feature, suggest-starts), through real recordings and artefacts.
+
+Rerun (one torch thread per job; a finished (ground truth, seed) is cached and not recomputed):
+
+    PYTHONPATH=. .venv/bin/python experiments/suggest_study.py -o runs/suggest-study --jobs 2
+
+It writes ``study.json`` (every MSE, per seed and count) and ``study.html`` (MSE vs traces, mean and
+standard error over seeds, and the checks of issue 14).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import html
+import json
+import os
+import shutil
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
+ARMS = ("own", "disagreement", "weighted", "confusion", "random")  # own: the teacher picks each start itself
+CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test set's draw
+TEST_SEED = 0
+
+
+@dataclass(frozen=True)
+class Config:
+    """What the study ran: recorded in study.json and the cache key."""
+
+    gts: tuple[str, ...] = ("table", "laptop", "proxemics")
+    seeds: tuple[int, ...] = tuple(range(10))
+    start: int = 2
+    round: int = 1
+    total: int = 10
+    members: int = 5
+    epochs: int = 100
+    candidates: int = 2000
+    test: int = 10_000
+    bootstrap: bool = False
+    pool: float = 0.1
+    arms: tuple[str, ...] = ARMS
+
+    def key(self, gt: str, seed: int, arm: str) -> str:
+        """Cache name of one (ground truth, seed, arm) under these settings."""
+        fields = {k: v for k, v in asdict(self).items() if k not in ("gts", "seeds", "arms")}
+        digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
+        return f"{gt}-{seed}-{arm}-{digest}.json"
+
+
+def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, Any]) -> dict[str, Any]:
+    """ingest -> states -> learn-feature (an ensemble) -> every member's MSE on the test states."""
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.evaluate.metrics import score_feature
+    from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features, load_features, write_features
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.kinematics.states import build_states, read_states
+    from ferlctl.recordings import IngestOptions, ingest
+    from ferlctl.scene import load_scene
+
+    scene, model = load_scene(SCENE), RobotModel.load()
+    work.mkdir(parents=True, exist_ok=True)
+    traces = ingest(recordings, IngestOptions(scene=scene))
+    meta = {"dataset": traces.dataset, "traces": traces.traces}
+    states = build_states(traces.table, meta, model, scene, where="study")
+    states_path = work / "states.parquet"
+    write_table(states_path, states.table, {**states.metadata, "provenance": provenance("states", recordings, {})})
+    data = StatesData.from_states(read_states(states_path))
+    options = LearnOptions(
+        subspace=["positions"],
+        seeds=tuple(range(config.members)),
+        config=TrainConfig(epochs=config.epochs),
+        bootstrap=config.bootstrap,
+    )
+    learned = learn_features(data, options)
+    ensemble = work / "ensemble"
+    record = provenance("learn-feature", [states_path], {"bootstrap": config.bootstrap})
+    write_features(ensemble, learned, data, options, 1, record)
+    x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
+    mses = []
+    for feature in load_features([ensemble], clip=True):
+        index = [columns.index(c) for c in feature.columns]
+        mses.append(score_feature(feature, x[:, index], truth, above, clip=True)["all"]["mse"])
+    labels = [t.get("start_label") for t in data.meta["traces"]]
+    return {"ensemble": ensemble, "mse": float(np.mean(mses)), "members": mses, "start_labels": labels}
+
+
+def _test_set(gt: str, config: Config) -> dict[str, Any]:
+    import torch
+
+    from ferlctl.evaluate.testset import make_testset
+    from ferlctl.groundtruth import evaluate_gt
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.scene import load_scene
+
+    x, layout = make_testset(RobotModel.load(), load_scene(SCENE).objects, config.test, seed=TEST_SEED)
+    states = torch.as_tensor(x)
+    truth = evaluate_gt(gt, states, layout)
+    above = states[:, layout.columns.index(f"{layout.ee_frame}.z")] > 0
+    return {
+        "x": states,
+        "truth": truth,
+        "above": above,
+        "columns": layout.columns,
+        "mse_zero": float((truth**2).mean()),
+    }
+
+
+def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
+    """One ground truth, seed and arm: START traces of the teacher's own, then rounds of asked-for traces."""
+    import torch
+
+    from ferlctl.artefacts import provenance, write_table
+    from ferlctl.evaluate.testset import testset_states
+    from ferlctl.features.options import StartScore, SuggestOptions
+    from ferlctl.features.suggest import read_starts, suggest_starts
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.scene import load_scene
+    from ferlctl.simulate.traces import simulate_recording
+
+    torch.set_num_threads(1)
+    began = time.process_time()
+    scene, model = load_scene(SCENE), RobotModel.load()
+    test = _test_set(gt, config)
+    work = Path(tempfile.mkdtemp(prefix=f"suggest-{gt}-{seed}-{arm}-"))
+    try:
+        candidates = work / "candidates.parquet"
+        drawn = testset_states(model, scene.objects, config.candidates, seed=CANDIDATE_SEED + seed, above_table=True)
+        write_table(candidates, drawn.table, {**drawn.metadata, "provenance": provenance("testset", [], {})})
+        recordings = [simulate_recording(work / "start.mcap", model, scene, gt, config.start, seed=seed).path]
+        learned = _learn(recordings, work / "start", config, test)
+        count = config.start
+        curve, members = {str(count): learned["mse"]}, {str(count): learned["members"]}
+        while count < config.total:
+            k = min(config.round, config.total - count)
+            recording = work / f"round-{count}.mcap"
+            if arm == "own":
+                simulate_recording(recording, model, scene, gt, k, seed=1000 * seed + count)
+            else:
+                options = SuggestOptions(k=k, score=StartScore(arm), pool=config.pool, seed=1000 * seed + count)
+                suggestion = suggest_starts(learned["ensemble"], candidates, options, {})
+                starts_path = work / f"round-{count}.starts.parquet"
+                write_table(starts_path, suggestion.table, suggestion.metadata)
+                starts = read_starts(starts_path, model.joint_names)
+                simulate_recording(recording, model, scene, gt, k, seed=1000 * seed + count, starts=starts)
+            recordings.append(recording)
+            count += k
+            learned = _learn(recordings, work / f"round-{count}", config, test)
+            curve[str(count)], members[str(count)] = learned["mse"], learned["members"]
+        return {
+            "gt": gt,
+            "seed": seed,
+            "arm": arm,
+            "mse": curve,
+            "members": members,
+            "start_labels": learned["start_labels"],
+            "mse_zero": test["mse_zero"],
+            "cpu_s": time.process_time() - began,
+        }
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _cached(out: Path, gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
+    path = out / "cache" / config.key(gt, seed, arm)
+    if path.is_file():
+        return dict(json.loads(path.read_text()))
+    result = run_arm(gt, seed, arm, config)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+    return result
+
+
+def _mean_se(values: list[float]) -> tuple[float, float]:
+    array = np.asarray(values, dtype=float)
+    return float(array.mean()), float(array.std(ddof=1) / np.sqrt(len(array))) if len(array) > 1 else 0.0
+
+
+def _seed(run: dict[str, Any]) -> int:
+    return int(run["seed"])
+
+
+def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
+    """Per ground truth: mean and SE per arm and count, and the checks of issue 14 against the teacher's own
+    (random-start) traces: the count where each asking arm first reaches own's MSE at TOTAL, the counts where
+    it is worse than own, and in how many seeds it is lower."""
+    summary: dict[str, Any] = {}
+    for gt in config.gts:
+        done = [{r["seed"] for r in results if r["gt"] == gt and r["arm"] == arm} for arm in config.arms]
+        seeds = set.intersection(*done)  # seeds every arm finished (a partial rerun reports those)
+        if not seeds:
+            continue
+        runs = {
+            arm: sorted((r for r in results if r["gt"] == gt and r["arm"] == arm and r["seed"] in seeds), key=_seed)
+            for arm in config.arms
+        }
+        counts = sorted(int(n) for n in runs[config.arms[0]][0]["mse"])
+        arms = {arm: {str(n): _mean_se([r["mse"][str(n)] for r in rs]) for n in counts} for arm, rs in runs.items()}
+        target = arms["own"][str(config.total)][0]
+        checks = {}
+        for arm in (a for a in config.arms if a != "own"):
+            mean = {n: arms[arm][str(n)][0] for n in counts}
+            checks[arm] = {
+                "reaches_own_at_total_at": next((n for n in counts if mean[n] <= target), None),
+                "worse_than_own_at": [n for n in counts[1:] if mean[n] > arms["own"][str(n)][0]],
+                "seeds_lower_than_own": {
+                    str(n): sum(
+                        a["mse"][str(n)] < o["mse"][str(n)] for a, o in zip(runs[arm], runs["own"], strict=True)
+                    )
+                    for n in counts[1:]
+                },
+            }
+        summary[gt] = {
+            "seeds": len(runs["own"]),
+            "counts": counts,
+            "arms": arms,
+            "own_at_total": target,
+            "checks": checks,
+            "mse_zero": float(np.mean([r["mse_zero"] for r in runs["own"]])),
+            "cpu_s": float(sum(r["cpu_s"] for rs in runs.values() for r in rs)),
+        }
+    return summary
+
+
+COLOURS = {
+    "own": "tab:blue",
+    "disagreement": "tab:orange",
+    "weighted": "tab:red",
+    "confusion": "tab:purple",
+    "random": "gray",
+}
+LABELS = {
+    "own": "teacher's own random starts",
+    "disagreement": "suggested: disagreement",
+    "weighted": "suggested: disagreement x mean",
+    "confusion": "suggested: confusion",
+    "random": "random candidates",
+}
+
+
+def _figure(summary: dict[str, Any], config: Config) -> str:
+    import base64
+    import io
+
+    import matplotlib as mpl
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gts = list(summary)
+    figure, axes = plt.subplots(1, len(gts), figsize=(5.2 * len(gts), 4.4), constrained_layout=True, squeeze=False)
+    for ax, gt in zip(axes[0], gts, strict=True):
+        s = summary[gt]
+        for arm in config.arms:
+            means = [s["arms"][arm][str(n)][0] for n in s["counts"]]
+            errors = [s["arms"][arm][str(n)][1] for n in s["counts"]]
+            ax.errorbar(s["counts"], means, yerr=errors, fmt="o-", color=COLOURS[arm], capsize=3, label=LABELS[arm])
+        ax.axhline(s["own_at_total"], color=COLOURS["own"], linestyle=":", linewidth=1)
+        ax.axhline(s["mse_zero"], color="tab:green", linestyle="--", linewidth=1, label="predicting 0")
+        ax.set_title(f"{gt} ({s['seeds']} seeds)")
+        ax.set_xlabel("traces in all")
+        ax.set_ylabel("raw MSE (clipped), mean ± SE")
+        ax.set_xticks(s["counts"])
+        ax.set_yscale("log")
+    axes[0][0].legend(fontsize=8)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
+    plt.close(figure)
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def page(summary: dict[str, Any], config: Config) -> str:
+    """study.html: the figure, the per-count table, the checks, and how it was run."""
+    head = "".join(f"<th>{LABELS[a]}</th>" for a in config.arms)
+    rows = []
+    for gt, s in summary.items():
+        for n in s["counts"]:
+            cells = "".join(
+                f"<td>{s['arms'][a][str(n)][0]:.4f} ± {s['arms'][a][str(n)][1]:.4f}</td>" for a in config.arms
+            )
+            rows.append(f"<tr><td>{gt}</td><td>{n}</td>{cells}</tr>")
+    checks = []
+    for gt, s in summary.items():
+        for arm, c in s["checks"].items():
+            lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower_than_own"].items())
+            checks.append(
+                f"<li><b>{gt}, {LABELS[arm]}</b>: reaches the teacher's own {config.total}-trace MSE "
+                f"({s['own_at_total']:.4f}) at {c['reaches_own_at_total_at'] or 'no count'} traces (target: at most "
+                f"6); worse than the teacher's own (mean) at {c['worse_than_own_at'] or 'no count'}; seeds where it "
+                f"is lower, by count: {lower} (of {s['seeds']}).</li>"
+            )
+    cpu = ", ".join(f"{gt} {s['cpu_s'] / 60:.0f}" for gt, s in summary.items())
+    settings = html.escape(json.dumps(asdict(config)))
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'">
+<title>ferlctl: suggested trace starts</title>
+<style>body {{ font-family: system-ui, sans-serif; max-width: 1320px; margin: 1.5rem auto; padding: 0 1rem; }}
+table {{ border-collapse: collapse; font-size: 0.85rem; }} td, th {{ border: 1px solid #ccc; padding: 0.2rem 0.5rem; }}
+img {{ max-width: 100%; }}</style></head><body>
+<h1>Asking for informative traces: suggested starts against the teacher's own</h1>
+<p>{html.escape(" ".join(__doc__.split(chr(10) + chr(10))[1].split()))}</p>
+<img alt="MSE vs traces" src="data:image/png;base64,{_figure(summary, config)}">
+<h2>Checks</h2><ul>{"".join(checks)}</ul>
+<h2>Raw MSE, mean ± SE over seeds</h2>
+<table><tr><th>ground truth</th><th>traces</th>{head}</tr>
+{"".join(rows)}</table>
+<h2>Settings</h2><p><code>{settings}</code>; CPU minutes: {cpu}.</p>
+</body></html>
+"""
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    lo, _, hi = text.partition("-")
+    return tuple(range(int(lo), int(hi) + 1)) if hi else tuple(int(s) for s in text.split(","))
+
+
+def main() -> None:
+    """Run (or resume) the study and write study.json and study.html."""
+    defaults = Config()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--output", type=Path, required=True, help="folder for study.json, study.html, cache/")
+    parser.add_argument("--gts", default=",".join(defaults.gts))
+    parser.add_argument("--seeds", default=f"0-{len(defaults.seeds) - 1}", help="0-9 or 0,3,5")
+    parser.add_argument("--arms", default=",".join(defaults.arms), help="own and any of the suggest-starts scores")
+    parser.add_argument("--jobs", type=int, default=1, help="processes (one torch thread each)")
+    for name in ("start", "round", "total", "members", "epochs", "candidates", "test"):
+        parser.add_argument(f"--{name}", type=int, default=getattr(defaults, name))
+    parser.add_argument("--pool", type=float, default=defaults.pool)
+    parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
+    parser.add_argument("--report-only", action="store_true", help="summarise what the cache holds, run nothing")
+    args = parser.parse_args()
+    config = Config(
+        gts=tuple(args.gts.split(",")),
+        seeds=_seeds(args.seeds),
+        arms=tuple(args.arms.split(",")),
+        **{n: getattr(args, n) for n in ("start", "round", "total", "members", "epochs", "candidates", "test")},
+        bootstrap=args.bootstrap,
+        pool=args.pool,
+    )
+    if "own" not in config.arms:
+        parser.error("the arms must include own, the baseline")
+    os.environ["OMP_NUM_THREADS"] = "1"
+    jobs = [(gt, seed, arm) for seed in config.seeds for gt in config.gts for arm in config.arms]  # seeds first
+    if args.report_only:
+        cached = (args.output / "cache" / config.key(*job) for job in jobs)
+        results = [json.loads(path.read_text()) for path in cached if path.is_file()]
+    else:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = [pool.submit(_cached, args.output, gt, seed, arm, config) for gt, seed, arm in jobs]
+            results = []
+            for (gt, seed, arm), future in zip(jobs, futures, strict=True):
+                results.append(future.result())
+                print(f"{gt} seed {seed} {arm}: {results[-1]['cpu_s']:.0f} CPU s", flush=True)
+    summary = summarise(results, config)
+    document = {"config": asdict(config), "summary": summary, "runs": results}
+    (args.output / "study.json").write_text(json.dumps(document, indent=1, sort_keys=True) + "\n")
+    (args.output / "study.html").write_text(page(summary, config))
+    print(f"{args.output / 'study.html'}")
+
+
+if __name__ == "__main__":
+    main()
