@@ -54,3 +54,27 @@ def test_simulation_is_deterministic(tmp_path: Path) -> None:
         (record,) = [m for m in make_reader(handle).iter_metadata() if m.name == "ferlctl"]
     assert record.metadata["ground_truth"] == "coffee"
     assert record.metadata["seed"] == "2"
+
+
+def test_the_teacher_starts_where_it_is_asked_and_rates_its_traces() -> None:
+    """Each trace begins at its start; where the feature is already 0 the person still moves (3 states, rated 0)."""
+    from ferlctl.scene import load_scene
+    from ferlctl.simulate.traces import TeacherStyle, rate_traces, simulate_traces
+
+    model, objects = RobotModel.load(), load_scene(SCENE).objects
+    style = TeacherStyle(min_steps=2, candidates=2048)
+    builder = RawStateBuilder(model, list(objects))
+    q = np.random.default_rng(3).uniform(0, 2 * np.pi, (400, 7))
+    obj = torch.tensor([objects[n] for n in objects])
+    value = BUILTIN["laptop"](builder(torch.as_tensor(q), obj), builder.layout).numpy()
+    starts = q[[int(np.argmax(value)), int(np.argmin(value))]]  # one near the laptop, one where laptop is 0
+    traces = simulate_traces(model, objects, "laptop", 0, seed=1, style=style, starts=starts)
+    assert [t[0].tolist() for t in traces] == starts.tolist()
+    assert len(traces[0]) > 3
+    assert len(traces[1]) == 3
+    assert np.linalg.norm(np.diff(traces[1], axis=0), axis=1).min() > 1e-3  # moves: ingest's trimming keeps it
+    (high, end), (zero, zero_end) = rate_traces(model, objects, "laptop", traces, seed=1, style=style)
+    assert high >= 0.5
+    assert end == 0.0
+    assert zero == zero_end == 0.0
+    assert high * 10 == round(high * 10)  # the paper's 0-10 scale
