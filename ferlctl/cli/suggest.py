@@ -29,7 +29,10 @@ def suggest_starts(
     k: Annotated[int, typer.Option("-k", metavar="K", help="Number of starts to suggest.")] = _SUGGEST.k,
     score: Annotated[
         StartScore,
-        typer.Option(help="disagreement (std of the members), confusion (0.5 - |mean - 0.5|) or random."),
+        typer.Option(
+            help="weighted (disagreement x mean), disagreement (std of the members), confusion (0.5 - |mean - 0.5|) "
+            "or random."
+        ),
     ] = _SUGGEST.score,
     pool: Annotated[
         float, typer.Option(metavar="FRACTION", help="Spread the picks over this top fraction of the candidates.")

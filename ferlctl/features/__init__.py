@@ -1,4 +1,4 @@
-"""FERL feature learning, subspace selection, and the feature store (write, load, apply)."""
+"""FERL feature learning, subspace selection, the feature store (write, load, apply), and suggested starts."""
 
 from __future__ import annotations
 
@@ -14,10 +14,13 @@ __all__ = [
     "learn_features",
     "load_feature",
     "load_features",
+    "read_starts",
     "select_subspace_document",
     "select_subspaces",
+    "suggest_starts",
     "train_ensemble",
     "write_features",
+    "write_suggestion",
 ]
 __getattr__ = lazy(
     __name__,
@@ -31,9 +34,12 @@ __getattr__ = lazy(
         "learn_features": "learn",
         "load_feature": "store",
         "load_features": "store",
+        "read_starts": "suggest",
         "select_subspace_document": "learn",
         "select_subspaces": "learn",
+        "suggest_starts": "suggest",
         "train_ensemble": "trainer",
         "write_features": "store",
+        "write_suggestion": "suggest",
     },
 )

@@ -102,7 +102,7 @@ class SuggestOptions:
     """How many starts to suggest, how to score candidates, and over how many top candidates to spread them."""
 
     k: int = 5
-    score: StartScore = StartScore.disagreement
+    score: StartScore = StartScore.weighted  # plain disagreement asks where the feature is 0 (see the README)
     pool: float = 0.1  # the k picks spread over this top fraction of the candidates (at least k of them)
     seed: int = 0  # the random score's draw
 

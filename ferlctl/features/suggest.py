@@ -3,10 +3,14 @@
 The paper's discussion (after Reddy et al. 2019): fit an ensemble of features, then query new traces
 from states where it disagrees. A feature is defined only up to monotone rescaling, so every member's
 raw output is first min-max normalised over the candidates; a candidate's disagreement is the standard
-deviation of the members' values there, its confusion 0.5 - |mean - 0.5|. The k picks are spread over
-the top-scoring candidates by greedy farthest-point choice on the end effector's position, so that one
-round does not ask k times for nearly the same trace. Out: the picks as a starts Parquet (which
-``simulate_recording`` and a lab's teaching session start from) and an HTML figure.
+deviation of the members' values there, its confusion 0.5 - |mean - 0.5|. Disagreement alone asks
+mostly where the members extrapolate, far from the traces, where a sparse feature is 0: the person can
+only rate such a start 0, and those traces lift the learned feature off 0 around them (laptop: MSE up
+tenfold). So the default weighs the disagreement by the members' mean: where they disagree and expect
+the feature. The k picks are spread over the top-scoring candidates by greedy farthest-point choice on
+the end effector's position, so that one round does not ask k times for nearly the same trace. Out: the
+picks as a starts Parquet (which ``simulate_recording`` and a lab's teaching session start from) and an
+HTML figure.
 """
 
 from __future__ import annotations
@@ -147,7 +151,7 @@ def suggest_starts(
 ) -> Suggestion:
     """Score every candidate start by the ensemble at ``feature_path`` and pick k informative, spread-out ones."""
     features = load_features([feature_path])
-    if len(features) < 2 and options.score is StartScore.disagreement:
+    if len(features) < 2 and options.score in (StartScore.disagreement, StartScore.weighted):
         msg = f"{feature_path}: one feature cannot disagree with itself; give an ensemble (several `seeds`)"
         raise FeatureError(msg)
     candidates = read_states(candidates_path, "candidate states")
@@ -300,7 +304,8 @@ img {{ max-width: 100%; }} .note {{ font-size: 0.9rem; color: #555; }}
 <h1>Suggested trace starts ({html.escape(starts["score"])})</h1>
 <p class="note">{len(features)} member(s) scored {starts["candidates"]["states"]} candidate states; each member's
 output was min-max normalised over the candidates (a feature means the same up to monotone rescaling). Disagreement:
-the standard deviation of the members' values; confusion: 0.5 - |mean - 0.5|. The {len(picks)} picks (circled,
+the standard deviation of the members' values; weighted: disagreement &times; mean; confusion: 0.5 - |mean - 0.5|.
+The {len(picks)} picks (circled,
 numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: the best first, then each
 the one farthest from those before (end-effector position). Red: the ensemble's training traces (dot at the
 start).</p>

@@ -78,8 +78,8 @@ def _survey(
 
 def _check_starts(starts: np.ndarray, joints: int) -> None:
     if starts.ndim != 2 or starts.shape[1] != joints or not np.isfinite(starts).all():
-        msg = f"need finite start configurations of {joints} joint angles, got an array of shape {starts.shape}"
-        raise UsageError(msg, parameter="starts")
+        msg = f"starts: need finite configurations of {joints} joint angles, got an array of shape {starts.shape}"
+        raise UsageError(msg)
 
 
 def rate_traces(
@@ -205,8 +205,7 @@ def simulate_recording(
         "urdf_sha256": model.urdf_sha256,
         "scene": scene.source or "" if scene else "",
         "scene_sha256": sha256_path(Path(scene.source)) if scene and scene.source else "",
-        "starts": str(starts.path) if starts else "",
-        "starts_sha256": sha256_path(starts.path) if starts else "",
+        **({"starts": str(starts.path), "starts_sha256": sha256_path(starts.path)} if starts else {}),
     }
     session = Session(
         traces,

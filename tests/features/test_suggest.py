@@ -42,6 +42,7 @@ def test_scores() -> None:
     scores = start_scores(values, StartScore.disagreement, 0)
     assert scores["disagreement"] == pytest.approx([0.5, 0.0, 0.0, 0.5])
     assert scores["mean"] == pytest.approx([0.5, 0.5, 1.0, 0.5])
+    assert start_scores(values, StartScore.weighted, 0)["score"] == pytest.approx([0.25, 0.0, 0.0, 0.25])
     confusion = start_scores(values, StartScore.confusion, 0)["score"]
     assert confusion == pytest.approx([0.5, 0.5, 0.0, 0.5])  # mean 1.0: the members are sure it is high
     random = start_scores(values, StartScore.random, 3)["score"]

@@ -1,0 +1,41 @@
+"""experiments/suggest_study.py, reduced (issue 14): asked-for starts teach laptop better than random candidates."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+
+REDUCED = ("--gts", "laptop", "--seeds", "0-2", "--total", "5", "--members", "3", "--epochs", "50")
+REDUCED += ("--candidates", "500", "--test", "4000", "--arms", "own,weighted,random")
+
+
+def _study(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    script = ROOT / "experiments" / "suggest_study.py"
+    command = [sys.executable, str(script), "-o", str(out), *REDUCED, *extra]
+    env = {"PYTHONPATH": str(ROOT), "HOME": str(Path.home()), "PATH": "/usr/bin:/bin"}
+    return subprocess.run(command, capture_output=True, text=True, check=False, cwd=ROOT, env=env)
+
+
+def test_reduced_study(tmp_path: Path) -> None:
+    run = _study(tmp_path)
+    assert run.returncode == 0, run.stderr
+    document = json.loads((tmp_path / "study.json").read_text())
+    laptop = document["summary"]["laptop"]
+    assert laptop["seeds"] == 3
+    assert laptop["counts"] == [2, 3, 4, 5]
+    mean = {arm: {int(n): m for n, (m, _se) in curve.items()} for arm, curve in laptop["arms"].items()}
+    assert mean["own"][2] == mean["weighted"][2] == mean["random"][2]  # the same first traces
+    # random candidates are nearly all where laptop is 0: rated-0 traces that lift the learned feature off 0
+    assert all(mean["weighted"][n] < mean["random"][n] for n in (3, 4, 5))
+    assert "data:image/png;base64," in (tmp_path / "study.html").read_text()
+    again = _study(tmp_path, "--report-only")  # from the cache, nothing recomputed
+    assert again.returncode == 0, again.stderr
+    assert json.loads((tmp_path / "study.json").read_text())["summary"] == document["summary"]
