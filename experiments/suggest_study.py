@@ -47,7 +47,7 @@ TEST_SEED = 0
 class Config:
     """What the study ran: recorded in study.json and the cache key."""
 
-    gts: tuple[str, ...] = ("table", "laptop", "proxemics")
+    gts: tuple[str, ...] = ("laptop", "proxemics", "table")  # cheapest first: table's traces are the longest
     seeds: tuple[int, ...] = tuple(range(10))
     start: int = 2
     round: int = 1
@@ -362,7 +362,7 @@ def main() -> None:
     if "own" not in config.arms:
         parser.error("the arms must include own, the baseline")
     os.environ["OMP_NUM_THREADS"] = "1"
-    jobs = [(gt, seed, arm) for seed in config.seeds for gt in config.gts for arm in config.arms]  # seeds first
+    jobs = [(gt, seed, arm) for gt in config.gts for seed in config.seeds for arm in config.arms]
     if args.report_only:
         cached = (args.output / "cache" / config.key(*job) for job in jobs)
         results = [json.loads(path.read_text()) for path in cached if path.is_file()]
