@@ -10,9 +10,11 @@ import pytest
 
 from ferlctl.artefacts import artefact_kind, provenance, write_table
 from ferlctl.evaluate import testset
+from ferlctl.features.suggest import read_starts
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.scene import load_scene
+from ferlctl.simulate.traces import simulate_recording
 from tests.cli.conftest import SCENE
 from tests.conftest import assert_user_error, run_cli, validate_artefact
 
@@ -40,12 +42,10 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
     assert table["candidate"].nunique() == 3
     assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
     assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
-    recording = tmp_path / "asked.mcap"
-    taught = run_cli(
-        "simulate", "traces", "--gt", "laptop", "--scene", SCENE, "--starts", out, "-n", "2", "-o", recording
-    )
-    assert taught.code == 0, taught.stderr
-    traces = ingest([recording], IngestOptions(scene=load_scene(SCENE)))
+    recording = tmp_path / "asked.mcap"  # what `simulate traces --starts OUT -n 2` does (the CLI: the slow test)
+    model, scene = RobotModel.load(), load_scene(SCENE)
+    simulate_recording(recording, model, scene, "laptop", 2, seed=0, starts=read_starts(out, model.joint_names, 2))
+    traces = ingest([recording], IngestOptions(scene=scene))
     assert len(traces.traces) == 2
     assert all(0 <= t["start_label"] <= 1 and t["end_label"] == 0 for t in traces.traces)  # rated by the teacher
     frame = traces.table.to_pandas()
@@ -62,6 +62,12 @@ def test_reruns_and_bad_requests(chain: dict[str, Path], candidates: Path, tmp_p
     again = run_cli(*args)  # both outputs are ferlctl's own: replaced
     assert again.code == 0
     assert "replaced the existing" in again.stderr, again.stderr
+    taught = run_cli(
+        "simulate", "traces", "--gt", "laptop", "--scene", SCENE, "--starts", out, "-o", tmp_path / "a.mcap"
+    )
+    assert taught.code == 0, taught.stderr
+    assert "2 simulated laptop traces" in taught.stdout
+    assert "start and end rated" in taught.stdout
     out.unlink()
     (tmp_path / "s.html").unlink()
 
