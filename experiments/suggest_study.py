@@ -38,7 +38,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
-ARMS = ("own", "disagreement", "weighted", "confusion", "random")  # own: the teacher picks each start itself
+#: own: the teacher picks each next start itself (a random state where the feature is high); diverse: the
+#: teacher's own diverse starts for all N traces at once; the rest: suggest-starts with that score
+ARMS = ("own", "diverse", "weighted", "disagreement", "confusion", "random")
 CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test set's draw
 TEST_SEED = 0
 
@@ -153,7 +155,9 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
         while count < config.total:
             k = min(config.round, config.total - count)
             recording = work / f"round-{count}.mcap"
-            if arm == "own":
+            if arm == "diverse":  # the protocol at once: count + k diverse starts, the paper's N-trace study
+                recordings = [simulate_recording(recording, model, scene, gt, count + k, seed=seed).path]
+            elif arm == "own":
                 simulate_recording(recording, model, scene, gt, k, seed=1000 * seed + count)
             else:
                 options = SuggestOptions(k=k, score=StartScore(arm), pool=config.pool, seed=1000 * seed + count)
@@ -162,7 +166,8 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
                 write_table(starts_path, suggestion.table, suggestion.metadata)
                 starts = read_starts(starts_path, model.joint_names)
                 simulate_recording(recording, model, scene, gt, k, seed=1000 * seed + count, starts=starts)
-            recordings.append(recording)
+            if arm != "diverse":
+                recordings.append(recording)
             count += k
             learned = _learn(recordings, work / f"round-{count}", config, test)
             curve[str(count)], members[str(count)] = learned["mse"], learned["members"]
@@ -201,10 +206,13 @@ def _seed(run: dict[str, Any]) -> int:
     return int(run["seed"])
 
 
+BASELINES = ("own", "diverse", "random")  # what an asking arm is checked against, when run
+
+
 def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
-    """Per ground truth: mean and SE per arm and count, and the checks of issue 14 against the teacher's own
-    (random-start) traces: the count where each asking arm first reaches own's MSE at TOTAL, the counts where
-    it is worse than own, and in how many seeds it is lower."""
+    """Per ground truth: mean and SE per arm and count, and the checks of issue 14 of every asking arm against
+    every baseline: the first count where its mean reaches the baseline's at TOTAL, the counts where it is
+    worse than the baseline at the same count, and in how many seeds it is lower."""
     summary: dict[str, Any] = {}
     for gt in config.gts:
         done = [{r["seed"] for r in results if r["gt"] == gt and r["arm"] == arm} for arm in config.arms]
@@ -217,27 +225,28 @@ def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
         }
         counts = sorted(int(n) for n in runs[config.arms[0]][0]["mse"])
         arms = {arm: {str(n): _mean_se([r["mse"][str(n)] for r in rs]) for n in counts} for arm, rs in runs.items()}
-        target = arms["own"][str(config.total)][0]
-        checks = {}
-        for arm in (a for a in config.arms if a != "own"):
-            mean = {n: arms[arm][str(n)][0] for n in counts}
-            checks[arm] = {
-                "reaches_own_at_total_at": next((n for n in counts if mean[n] <= target), None),
-                "worse_than_own_at": [n for n in counts[1:] if mean[n] > arms["own"][str(n)][0]],
-                "seeds_lower_than_own": {
-                    str(n): sum(
-                        a["mse"][str(n)] < o["mse"][str(n)] for a, o in zip(runs[arm], runs["own"], strict=True)
-                    )
-                    for n in counts[1:]
-                },
-            }
+        checks: dict[str, dict[str, Any]] = {}
+        for arm in (a for a in config.arms if a not in BASELINES):
+            for base in (b for b in BASELINES if b in config.arms):
+                mean = {n: arms[arm][str(n)][0] for n in counts}
+                target = arms[base][str(config.total)][0]
+                checks.setdefault(arm, {})[base] = {
+                    "target": target,
+                    "reaches_it_at": next((n for n in counts if mean[n] <= target), None),
+                    "worse_at": [n for n in counts[1:] if mean[n] > arms[base][str(n)][0]],
+                    "seeds_lower": {
+                        str(n): sum(
+                            a["mse"][str(n)] < b["mse"][str(n)] for a, b in zip(runs[arm], runs[base], strict=True)
+                        )
+                        for n in counts[1:]
+                    },
+                }
         summary[gt] = {
-            "seeds": len(runs["own"]),
+            "seeds": len(seeds),
             "counts": counts,
             "arms": arms,
-            "own_at_total": target,
             "checks": checks,
-            "mse_zero": float(np.mean([r["mse_zero"] for r in runs["own"]])),
+            "mse_zero": float(np.mean([r["mse_zero"] for r in runs[config.arms[0]]])),
             "cpu_s": float(sum(r["cpu_s"] for rs in runs.values() for r in rs)),
         }
     return summary
@@ -245,6 +254,7 @@ def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
 
 COLOURS = {
     "own": "tab:blue",
+    "diverse": "tab:cyan",
     "disagreement": "tab:orange",
     "weighted": "tab:red",
     "confusion": "tab:purple",
@@ -252,6 +262,7 @@ COLOURS = {
 }
 LABELS = {
     "own": "teacher's own random starts",
+    "diverse": "teacher's own diverse starts, all at once",
     "disagreement": "suggested: disagreement",
     "weighted": "suggested: disagreement x mean",
     "confusion": "suggested: confusion",
@@ -276,14 +287,14 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
             means = [s["arms"][arm][str(n)][0] for n in s["counts"]]
             errors = [s["arms"][arm][str(n)][1] for n in s["counts"]]
             ax.errorbar(s["counts"], means, yerr=errors, fmt="o-", color=COLOURS[arm], capsize=3, label=LABELS[arm])
-        ax.axhline(s["own_at_total"], color=COLOURS["own"], linestyle=":", linewidth=1)
         ax.axhline(s["mse_zero"], color="tab:green", linestyle="--", linewidth=1, label="predicting 0")
         ax.set_title(f"{gt} ({s['seeds']} seeds)")
         ax.set_xlabel("traces in all")
         ax.set_ylabel("raw MSE (clipped), mean ± SE")
         ax.set_xticks(s["counts"])
         ax.set_yscale("log")
-    axes[0][0].legend(fontsize=8)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
     plt.close(figure)
@@ -302,14 +313,15 @@ def page(summary: dict[str, Any], config: Config) -> str:
             rows.append(f"<tr><td>{gt}</td><td>{n}</td>{cells}</tr>")
     checks = []
     for gt, s in summary.items():
-        for arm, c in s["checks"].items():
-            lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower_than_own"].items())
-            checks.append(
-                f"<li><b>{gt}, {LABELS[arm]}</b>: reaches the teacher's own {config.total}-trace MSE "
-                f"({s['own_at_total']:.4f}) at {c['reaches_own_at_total_at'] or 'no count'} traces (target: at most "
-                f"6); worse than the teacher's own (mean) at {c['worse_than_own_at'] or 'no count'}; seeds where it "
-                f"is lower, by count: {lower} (of {s['seeds']}).</li>"
-            )
+        for arm, against in s["checks"].items():
+            for base, c in against.items():
+                lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower"].items())
+                checks.append(
+                    f"<li><b>{gt}, {LABELS[arm]}</b> against {LABELS[base]}: reaches its {config.total}-trace MSE "
+                    f"({c['target']:.4f}) at {c['reaches_it_at'] or 'no count'} traces (target: at most 6); worse "
+                    f"(mean) at {c['worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
+                    f"{s['seeds']}).</li>"
+                )
     cpu = ", ".join(f"{gt} {s['cpu_s'] / 60:.0f}" for gt, s in summary.items())
     settings = html.escape(json.dumps(asdict(config)))
     return f"""<!DOCTYPE html>
@@ -359,8 +371,8 @@ def main() -> None:
         bootstrap=args.bootstrap,
         pool=args.pool,
     )
-    if "own" not in config.arms:
-        parser.error("the arms must include own, the baseline")
+    if not set(config.arms) & set(BASELINES):
+        parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")
     os.environ["OMP_NUM_THREADS"] = "1"
     jobs = [(gt, seed, arm) for gt in config.gts for seed in config.seeds for arm in config.arms]
     if args.report_only:
