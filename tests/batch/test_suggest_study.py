@@ -34,7 +34,7 @@ def test_reduced_study(tmp_path: Path) -> None:
     mean = {arm: {int(n): m for n, (m, _se) in curve.items()} for arm, curve in laptop["arms"].items()}
     assert mean["own"][2] == mean["weighted"][2] == mean["random"][2]  # the same first traces
     # random candidates are nearly all where laptop is 0: rated-0 traces that lift the learned feature off 0
-    assert all(mean["weighted"][n] < mean["random"][n] for n in (3, 4, 5))
+    assert all(mean["weighted"][n] < mean["random"][n] for n in (3, 4, 5)), mean
     assert "data:image/png;base64," in (tmp_path / "study.html").read_text()
     again = _study(tmp_path, "--report-only")  # from the cache, nothing recomputed
     assert again.returncode == 0, again.stderr
