@@ -70,7 +70,11 @@ class Config:
 
 
 def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, Any]) -> dict[str, Any]:
-    """ingest -> states -> learn-feature (an ensemble) -> every member's MSE on the test states."""
+    """ingest -> states -> learn-feature (an ensemble) -> every member's MSE on the test states.
+
+    With ``bootstrap`` the ensemble that suggests starts trains on resamples, and the MSE is that of a
+    second ensemble on all the traces (what a lab would keep).
+    """
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.evaluate.metrics import score_feature
     from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features, load_features, write_features
@@ -87,19 +91,21 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     states_path = work / "states.parquet"
     write_table(states_path, states.table, {**states.metadata, "provenance": provenance("states", recordings, {})})
     data = StatesData.from_states(read_states(states_path))
-    options = LearnOptions(
-        subspace=["positions"],
-        seeds=tuple(range(config.members)),
-        config=TrainConfig(epochs=config.epochs),
-        bootstrap=config.bootstrap,
-    )
-    learned = learn_features(data, options)
-    ensemble = work / "ensemble"
-    record = provenance("learn-feature", [states_path], {"bootstrap": config.bootstrap})
-    write_features(ensemble, learned, data, options, 1, record)
+    ensembles = {}
+    for bootstrap in sorted({config.bootstrap, False}):
+        options = LearnOptions(
+            subspace=["positions"],
+            seeds=tuple(range(config.members)),
+            config=TrainConfig(epochs=config.epochs),
+            bootstrap=bootstrap,
+        )
+        ensembles[bootstrap] = work / f"ensemble{'-bootstrap' if bootstrap else ''}"
+        record = provenance("learn-feature", [states_path], {"bootstrap": bootstrap})
+        write_features(ensembles[bootstrap], learn_features(data, options), data, options, 1, record)
+    ensemble = ensembles[config.bootstrap]
     x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
     mses = []
-    for feature in load_features([ensemble], clip=True):
+    for feature in load_features([ensembles[False]], clip=True):
         index = [columns.index(c) for c in feature.columns]
         mses.append(score_feature(feature, x[:, index], truth, above, clip=True)["all"]["mse"])
     labels = [t.get("start_label") for t in data.meta["traces"]]
