@@ -13,6 +13,8 @@
 | ``Stream.irl``      | ``numpy.default_rng([seed, 5])``       | IRL pair order and induced-sample noise |
 | ``Stream.objects``  | ``numpy.default_rng([seed, 6])``       | object positions per simulated trace    |
 |                     |                                        | (a scene's ``per_trace`` ranges)        |
+| ``Stream.bootstrap``| ``numpy.default_rng([seed, 7])``       | a member's bootstrap resample of its    |
+|                     |                                        | traces                                  |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
 
@@ -39,6 +41,7 @@ class Stream(IntEnum):
     demos = 4
     irl = 5
     objects = 6
+    bootstrap = 7
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:

@@ -18,7 +18,9 @@ def simulate_traces(
     ],
     gt: GtOption,
     scene: SceneOption = None,
-    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of traces.")] = 20,
+    count: Annotated[
+        int | None, typer.Option("-n", metavar="N", help="Number of traces (default 20; with --starts, all of them).")
+    ] = None,
     fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
     seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of starts, noise and violations.")] = 0,
     robot: RobotOption = None,
@@ -30,6 +32,14 @@ def simulate_traces(
         Moves,
         typer.Option(help="Steepest descent in joint angles, or in the end effector's pose (a hand guiding the arm)."),
     ] = Moves.joint,
+    starts: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE",
+            help="Start the traces at these configurations (suggest-starts output by rank, or a states or pairs "
+            "Parquet's joint columns); the teacher then rates each trace's start and end.",
+        ),
+    ] = None,
     force: ForceOption = False,
 ) -> None:
     """Simulate a person giving feature traces (gradient of the ground truth plus noise), as a real recording.
@@ -38,21 +48,34 @@ def simulate_traces(
     each trace's positions are written into its trace_start annotation, where ingest reads them.
     """
     from ferlctl.cli import display
+    from ferlctl.features.suggest import read_starts
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
     from ferlctl.simulate.traces import TeacherStyle, simulate_recording
 
-    claim(output, "ferlctl.recording", [scene, urdf], force=force)
+    claim(output, "ferlctl.recording", [scene, urdf, starts], force=force)
     set_threads(1)
     model = RobotModel.load(robot, urdf)
     loaded = load_scene(scene) if scene else None
     style = TeacherStyle(moves=moves)
-    result = simulate_recording(output, model, loaded, gt, count, seed=seed, fmt=fmt, order=order, style=style)
+    given = read_starts(starts, model.joint_names, count) if starts is not None else None
+    result = simulate_recording(
+        output,
+        model,
+        loaded,
+        gt,
+        20 if count is None else count,
+        seed=seed,
+        fmt=fmt,
+        order=order,
+        style=style,
+        starts=given,
+    )
     lengths = [len(t) for t in result.traces]
     display.out.print(
         f"{output}: {len(lengths)} simulated {gt} traces ({order}), {min(lengths)}-{max(lengths)} states each, "
-        f"{fmt} with /ferl/annotations"
+        f"{fmt} with /ferl/annotations" + (f"; started at {starts}, start and end rated" if starts else "")
     )
     for name in loaded.per_trace if loaded else ():
         where = [o[name] for o in result.objects]

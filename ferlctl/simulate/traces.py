@@ -13,7 +13,7 @@ through ``ferlctl ingest`` as a lab's recordings.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -29,6 +29,7 @@ from ferlctl.vocabulary import Format, Moves, Order
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from ferlctl.features.suggest import Starts
     from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
@@ -48,6 +49,8 @@ class TeacherStyle:
     moves: Moves = Moves.joint
     task_step: float = 0.035  # metres of end-effector pose per sample (task moves); about step's reach
     rotation_scale: float = 0.1  # metres that one unit of rotation-matrix change counts as in the pose
+
+    min_steps: int = 0  # steps taken even where the feature is already low (a start the person was asked for)
 
 
 def _descent(model: RobotModel, q: torch.Tensor, grad: torch.Tensor, style: TeacherStyle) -> torch.Tensor:
@@ -115,6 +118,41 @@ def _climb(
     return q.detach()
 
 
+def _survey(
+    builder: RawStateBuilder, obj: torch.Tensor, gt: str, style: TeacherStyle, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The teacher's look around: uniform configurations, their raw states and ground-truth values."""
+    with torch.no_grad():
+        candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(builder.layout.joints))))
+        states = builder(candidates, obj if len(obj) else None)
+        values = resolve(gt)(states, builder.layout)
+    if float(values.max()) <= 0:
+        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
+        raise UsageError(msg)
+    return candidates, states, values
+
+
+def _check_starts(starts: np.ndarray, joints: int) -> None:
+    if starts.ndim != 2 or starts.shape[1] != joints or not np.isfinite(starts).all():
+        msg = f"starts: need finite configurations of {joints} joint angles, got an array of shape {starts.shape}"
+        raise UsageError(msg)
+
+
+def rate_traces(
+    model: RobotModel, objects: Objects, gt: str, traces: list[np.ndarray], *, seed: int, style: TeacherStyle
+) -> list[tuple[float, float]]:
+    """The teacher's (start, end) ratings of its traces on the paper's 0-10 scale, as labels in [0, 1]: the
+    ground truth relative to the highest value it saw in its look around (the same draw as its traces')."""
+    builder = RawStateBuilder(model, list(objects))
+    obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
+    _, _, values = _survey(builder, obj, gt, style, seeded_rng(seed))
+    ends = torch.as_tensor(np.array([[t[0], t[-1]] for t in traces]).reshape(-1, len(model.joint_names)))
+    with torch.no_grad():
+        rated = resolve(gt)(builder(ends, obj if len(objects) else None), builder.layout) / values.max()
+    tenths = np.round(10 * rated.clamp(0.0, 1.0).numpy()).reshape(-1, 2) / 10
+    return [(float(a), float(b)) for a, b in tenths]
+
+
 def simulate_traces(
     model: RobotModel,
     objects: Objects | list[Objects],
@@ -123,13 +161,18 @@ def simulate_traces(
     *,
     seed: int,
     style: TeacherStyle | None = None,
+    starts: np.ndarray | None = None,
 ) -> list[np.ndarray]:
-    """``count`` joint-space traces from high to low ground-truth value (high first).
+    """``count`` joint-space traces from high to low ground-truth value (high first), from the teacher's own
+    diverse starts or, given ``starts`` (count, J), from those configurations.
 
     ``objects`` is one scene for every trace, or one per trace (objects moved between traces): the
     starts are then chosen per placement, among the same sampled configurations.
     """
     style = style or TeacherStyle()
+    if starts is not None:
+        count = len(starts)
+        _check_starts(starts, len(model.joint_names))
     if count < 1:
         raise UsageError("simulate at least one trace", parameter="count", value=count)
     per_trace = objects if isinstance(objects, list) else [objects] * count
@@ -162,14 +205,17 @@ def simulate_traces(
         pool = torch.nonzero(usable).flatten().numpy()
         if len(pool) < len(members):
             pool = torch.argsort(values, descending=True)[: len(members)].numpy()
-        chosen = _diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, len(members), rng)
-        q[members] = candidates[chosen]
-    if len(configs) > 1:  # moved objects: few sampled configurations may be near a placement's peak
+        if starts is None:
+            chosen = _diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, len(members), rng)
+            q[members] = candidates[chosen]
+    if starts is not None:
+        q = torch.as_tensor(starts, dtype=torch.float64).clone()
+    elif len(configs) > 1:  # moved objects: few sampled configurations may be near a placement's peak
         peak[:] = peak.max()
         q = _climb(feature, builder, q, obj, style.start_above * peak, style)
     paths = [[q[i].numpy().copy()] for i in range(count)]
     active = np.ones(count, bool)
-    for _ in range(style.max_steps):
+    for walked in range(style.max_steps):
         q.requires_grad_(True)
         value = feature(builder(q, obj), builder.layout)
         (grad,) = torch.autograd.grad(value.sum(), q)
@@ -180,7 +226,7 @@ def simulate_traces(
             size = torch.where(wrong_way, -0.3 * style.step, style.step)
             step = size * direction + torch.as_tensor(rng.normal(0.0, style.noise, q.shape))
             q = (q + step).detach()
-            done = (value / peak < style.stop_below) | flat
+            done = ((value / peak < style.stop_below) | flat) & (walked >= style.min_steps)
         for i in np.flatnonzero(active):
             if done[i]:
                 active[i] = False
@@ -213,29 +259,41 @@ def simulate_recording(
     fmt: Format = Format.mcap,
     order: Order = Order.decreasing,
     style: TeacherStyle | None = None,
+    starts: Starts | None = None,
 ) -> SimulatedRecording:
-    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
+    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations.
+
+    From given ``starts`` the person cannot begin where the feature is highest, so, as the paper allows for
+    such traces, it rates every trace's start and end (0-10, written as labels in [0, 1]).
+    """
     from ferlctl import __version__
     from ferlctl.artefacts import sha256_path, staged_path
     from ferlctl.recordings.writers import Session, write_recording
 
-    placed = scene.trace_objects(count, seed) if scene else [{}] * count  # the scene's per_trace moves objects
     style = style or TeacherStyle()
-    traces = simulate_traces(model, placed, gt, count, seed=seed, style=style)  # high -> low
+    if starts is not None:  # an asked-for start: a few steps even where the feature is already low
+        count = len(starts.q)
+        style = replace(style, min_steps=max(style.min_steps, 2))
+    placed = scene.trace_objects(count, seed) if scene else [{}] * count  # the scene's per_trace moves objects
+    q = starts.q if starts is not None else None
+    traces = simulate_traces(model, placed, gt, count, seed=seed, style=style, starts=q)  # high -> low
+    labels = rate_traces(model, placed[0], gt, traces, seed=seed, style=style) if starts is not None else []
     if order is Order.increasing:
         traces = [t[::-1] for t in traces]
+        labels = [(end, start) for start, end in labels]
     record = {
         "stage": "simulate traces",
         "ferlctl_version": __version__,
         "ground_truth": gt,
         "seed": str(seed),
-        "traces": str(count),
+        "traces": str(len(traces)),
         "order": str(order),
         "moves": str(style.moves),
         "robot": model.source,
         "urdf_sha256": model.urdf_sha256,
         "scene": scene.source or "" if scene else "",
         "scene_sha256": sha256_path(Path(scene.source)) if scene and scene.source else "",
+        **({"starts": str(starts.path), "starts_sha256": sha256_path(starts.path)} if starts else {}),
     }
     session = Session(
         traces,
@@ -244,6 +302,8 @@ def simulate_recording(
         order=str(order),
         provenance=record,
         objects=[{k: list(v) for k, v in objects.items()} for objects in placed],
+        start_labels=[start for start, _ in labels],
+        end_labels=[end for _, end in labels],
     )
     with staged_path(output) as target:
         write_recording(target, session, fmt)
