@@ -202,14 +202,21 @@ class Planner:
 
     # ---- the problem ---- #
 
-    def objective(self, knots: torch.Tensor, groups: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def objective(
+        self, knots: torch.Tensor, groups: torch.Tensor | None = None, weights: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
-        ``groups`` (P,) picks each problem's member of a grouped cost (see :meth:`plan`)."""
-        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, groups)
+        ``groups`` (P,) picks each problem's member of a grouped cost (see :meth:`plan`); ``weights`` (P, S)
+        gives each problem its own weights of the state terms (``cost.state_names``) instead."""
+        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, groups, weights)
         return cost, penalty
 
     def _parts(
-        self, knots: torch.Tensor, weight: float, groups: torch.Tensor | None = None
+        self,
+        knots: torch.Tensor,
+        weight: float,
+        groups: torch.Tensor | None = None,
+        weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
         p, k, j = knots.shape
@@ -222,8 +229,8 @@ class Planner:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
             point_groups = None if groups is None else groups.repeat_interleave(len(self.feature_rows))
             values = self.cost.features(feature_states, point_groups).reshape(p, k - 1, self.problem.interpolation, -1)
-            weights = self.cost.weights(groups)
-            weighted = values.mean(2) * (weights if groups is None else weights.unsqueeze(1))
+            theta = weights if weights is not None else None if groups is None else self.cost.weights(groups)
+            weighted = values.mean(2) * (self.cost.state_weights if theta is None else theta.unsqueeze(1))
             learned = torch.tensor(self.cost.learned_mask)
             per_segment = weighted[..., ~learned].sum(-1) + weighted[..., learned].sum(-1).abs()
             cost = cost + (per_segment * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
@@ -268,17 +275,21 @@ class Planner:
         *,
         seed: np.ndarray | None = None,
         groups: np.ndarray | None = None,
+        weights: np.ndarray | None = None,
     ) -> PlanResult:
         """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
         knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts.
         ``groups`` (B,) plans pair b under member ``groups[b]`` of a grouped cost (several runs' rewards,
-        e.g. one IRL network per seed, solved in one batch; see :class:`ferlctl.reward.terms.RewardCost`)."""
+        e.g. one IRL network per seed, solved in one batch; see :class:`ferlctl.reward.terms.RewardCost`);
+        ``weights`` (B, S) gives each pair its own weights of the state terms (``cost.state_names``), e.g.
+        a grid of rewards planned in one batch."""
         solver = solver or Solver()
         start, goal = self._check(starts, "starts"), self._check(goals, "goals")
         if len(start) != len(goal):
             msg = f"starts ({len(start)}) and goals ({len(goal)}) differ in number"
             raise KinematicsError(msg)
         group = self._groups(groups, len(start))
+        own = None if weights is None else self._weights(weights, len(start))
         runs = solver.restarts + 1
         pairs, inner_count = len(start), self.problem.knots - 2
         straight = straight_line(start, goal, self.problem.knots)
@@ -292,6 +303,7 @@ class Planner:
         flat_start = start.repeat_interleave(runs, 0)
         flat_goal = goal.repeat_interleave(runs, 0)
         flat_group = None if group is None else group.repeat_interleave(runs, 0)
+        flat_weights = None if own is None else own.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
         parts = [
             self._solve(
@@ -300,6 +312,7 @@ class Planner:
                 inner[i : i + solver.chunk],
                 solver,
                 None if flat_group is None else flat_group[i : i + solver.chunk],
+                None if flat_weights is None else flat_weights[i : i + solver.chunk],
             )
             for i in range(0, len(inner), solver.chunk)
         ]
@@ -308,8 +321,8 @@ class Planner:
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
-            cost, penalty = self.objective(knots, group)
-            straight_cost, straight_penalty = self.objective(straight, group)
+            cost, penalty = self.objective(knots, group, own)
+            straight_cost, straight_penalty = self.objective(straight, group, own)
             waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
             violation = self._violation(waypoints)
         return PlanResult(
@@ -333,6 +346,15 @@ class Planner:
         if not np.isfinite(array).all():
             msg = f"{name}: row {int(np.argwhere(~np.isfinite(array))[0][0])} holds a non-finite joint angle"
             raise KinematicsError(msg)
+        self.model.check_limits(array, name)
+        return torch.as_tensor(array, dtype=self.dtype)
+
+    def _weights(self, weights: np.ndarray, pairs: int) -> torch.Tensor:
+        array = np.asarray(weights, dtype=np.float64)
+        expected = (pairs, len(self.cost.state_names))
+        if array.shape != expected or not np.isfinite(array).all():
+            msg = f"weights: expected finite state-term weights of shape {expected}, got {array.shape}"
+            raise UsageError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 
     def _groups(self, groups: np.ndarray | None, pairs: int) -> torch.Tensor | None:
@@ -366,7 +388,13 @@ class Planner:
         return torch.clamp(self.problem.table_limit - z, min=0.0).amax(1).numpy()
 
     def _solve(
-        self, start: torch.Tensor, goal: torch.Tensor, inner: torch.Tensor, solver: Solver, group: torch.Tensor | None
+        self,
+        start: torch.Tensor,
+        goal: torch.Tensor,
+        inner: torch.Tensor,
+        solver: Solver,
+        group: torch.Tensor | None = None,
+        weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         weight = self.problem.penalty
         free = self.problem.knots - 2
@@ -378,7 +406,9 @@ class Planner:
             x = x.detach().to(self.dtype).requires_grad_(True)
             with torch.enable_grad():
                 knots = self.knots_of(start[rows], goal[rows], x)
-                cost, penalty, points, below = self._parts(knots, weight, None if group is None else group[rows])
+                mine = None if group is None else group[rows]
+                own = None if weights is None else weights[rows]
+                cost, penalty, points, below = self._parts(knots, weight, mine, own)
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
                 known = efficiency.repeat(len(rows), 1, 1)
