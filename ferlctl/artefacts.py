@@ -200,6 +200,10 @@ def artefact_kind(path: Path) -> str | None:
         if path.suffix == ".json":
             schema = json.loads(path.read_text()).get("schema")
             return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None
+        if path.suffix == ".csv":  # a ratings CSV names its kind on its first (comment) line
+            with path.open() as handle:
+                first = handle.readline()
+            return first[2:].split()[0] if first.startswith("# ferlctl.") else None
         if path.suffix == ".parquet":
             metadata = pq.read_schema(path).metadata or {}
             stage = json.loads(metadata.get(b"ferlctl.provenance", b"{}")).get("stage")

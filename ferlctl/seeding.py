@@ -13,6 +13,9 @@
 | ``Stream.irl``      | ``numpy.default_rng([seed, 5])``       | IRL pair order and induced-sample noise |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
+| ``Stream.checks``   | ``numpy.default_rng([seed, 6])``       | which traces each check fold holds out  |
+| trace checks        | seeds ``1_000_003 * (seed + 1)``       | the fold networks that check a member's |
+|                     | ``+ 500_000 + k``                      | traces for contradictions               |
 
 Streams are independent (numpy's SeedSequence spawns distinct states for distinct entropy), so
 changing how many traces are drawn never changes a member's batches or weights.
@@ -25,6 +28,7 @@ from enum import IntEnum
 import numpy as np
 
 _BASELINE_STRIDE = 1_000_003
+_CHECK_OFFSET = 500_000
 
 
 class Stream(IntEnum):
@@ -36,6 +40,7 @@ class Stream(IntEnum):
     pushes = 3
     demos = 4
     irl = 5
+    checks = 6
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:
@@ -49,3 +54,11 @@ def baseline_seeds(seed: int, count: int) -> list[int]:
     Disjoint from every member seed below 1,000,002, so a baseline never equals a trained member's start.
     """
     return [_BASELINE_STRIDE * (seed + 1) + i for i in range(count)]
+
+
+def check_seeds(seed: int, count: int) -> list[int]:
+    """Initialisation seeds of the fold networks that check a member's traces for contradictions.
+
+    In the same stride as :func:`baseline_seeds`, past its ten, so they never meet a member or a baseline.
+    """
+    return [_BASELINE_STRIDE * (seed + 1) + _CHECK_OFFSET + k for k in range(count)]

@@ -51,6 +51,16 @@ class Order(StrEnum):
         return (0.0, 1.0) if self is Order.increasing else (1.0, 0.0)
 
 
+class Contradicting(StrEnum):
+    """What learning does with traces that contradict the others: not check, warn, drop, flip or relabel them."""
+
+    off = "off"
+    warn = "warn"
+    drop = "drop"
+    flip = "flip"
+    relabel = "relabel"
+
+
 class Precision(StrEnum):
     """Floating-point precision of kinematics and stored states."""
 

@@ -65,6 +65,7 @@ COMMANDS: list[tuple[typer.Typer, str, Callable[..., None]]] = [
     (kinematics_app, "check", states.kinematics_check),
     (app, "select-subspace", features.select_subspace),
     (app, "learn-feature", features.learn_feature),
+    (app, "rate", features.rate),
     (app, "show", features.show),
     (app, "apply", features.apply),
     (app, "testset", evaluate.testset),

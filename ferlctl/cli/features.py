@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from ferlctl.cli.evaluate import GtOption
 from ferlctl.cli.options import (
     ForceOption,
     OutputFile,
@@ -22,9 +23,10 @@ from ferlctl.cli.options import (
     parse_subspace,
 )
 from ferlctl.features.options import DEFAULT_CANDIDATES, LearnOptions, TrainConfig
+from ferlctl.vocabulary import Contradicting
 
 if TYPE_CHECKING:
-    from ferlctl.features.learn import StatesData
+    from ferlctl.features.learn import LearnedFeature, StatesData
 
 _TRAIN = TrainConfig()
 _LEARN = LearnOptions()
@@ -84,6 +86,22 @@ def learn_feature(
     ] = _LEARN.equivalence_weight,
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    ratings: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE", help="Start/end ratings (0-10) per trace: trace,start_rating,end_rating (`ferlctl rate`)."
+        ),
+    ] = None,
+    contradicting: Annotated[
+        Contradicting,
+        typer.Option(help="Traces that contradict the others (k-fold check): off, warn, drop, flip or relabel."),
+    ] = _LEARN.contradicting,
+    check_folds: Annotated[int, typer.Option(metavar="K", help="Folds of the contradiction check.")] = (
+        _LEARN.check_folds
+    ),
+    check_epochs: Annotated[int, typer.Option(metavar="N", help="Epochs of each check network.")] = (
+        _LEARN.check_epochs
+    ),
     threads: ThreadsOption = None,
     force: ForceOption = False,
 ) -> None:
@@ -112,14 +130,21 @@ def learn_feature(
         selection_folds=selection_folds,
         repeat=equivalence_repeat,
         equivalence_weight=equivalence_weight,
+        contradicting=contradicting,
+        check_folds=check_folds,
+        check_epochs=check_epochs,
     )
     kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
-    claim(output, kind, [states, subspace_from], force=force)
+    claim(output, kind, [states, subspace_from, ratings], force=force)
     threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
     data = _states_data(states)
+    if ratings is not None:
+        from ferlctl.features.ratings import read_ratings
+
+        data = data.with_labels({r.trace: r.labels for r in read_ratings(ratings)})
     with display.progress_bar("learning") as bar:
         learned = learn_features(data, options, bar)
-    inputs = [states] + ([subspace_from] if subspace_from else [])
+    inputs = [p for p in (states, subspace_from, ratings) if p is not None]
     record = provenance("learn-feature", inputs, {**recorded, "seeds": list(options.seeds)})
     write_features(output, learned, data, options, threads, record)
     display.table(
@@ -138,12 +163,58 @@ def learn_feature(
             for f in learned
         ),
     )
+    _contradiction_warnings(learned)
     for f in learned:
         if f.member.degenerate:
             display.warning(
                 f"seed {f.member.seed}: the network collapsed to a constant output over its training states; "
                 "this feature is 0 everywhere (try another seed or more traces)"
             )
+
+
+def _contradiction_warnings(learned: list[LearnedFeature]) -> None:
+    """One warning per member whose check flagged traces: which ones, why, and what was done."""
+    from ferlctl.cli import display
+
+    done = {
+        Contradicting.warn: "kept as recorded (--contradicting drop|flip|relabel to act on them)",
+        Contradicting.drop: "left out of training",
+        Contradicting.flip: "trained reversed",
+        Contradicting.relabel: "trained with the check's estimates as start/end labels",
+    }
+    for f in learned:
+        if f.checks is None or not f.checks.flagged:
+            continue
+        why = "; ".join(f"{c.trace} {' and '.join(c.reasons)}" for c in f.checks.checks if c.reasons)
+        display.warning(
+            f"seed {f.member.seed}: trace(s) {','.join(map(str, f.checks.flagged))} contradict the others "
+            f"({why}, by {f.checks.folds}-fold networks trained without them); {done[f.checks.action]}"
+        )
+
+
+def rate(
+    states: StatesArgument,
+    gt: GtOption,
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="FILE", help="Ratings CSV to write.")],
+    force: ForceOption = False,
+) -> None:
+    """Simulated start/end ratings (0-10) of every trace: the ground truth there, rounded (for --ratings)."""
+    recorded = parameters(locals(), exclude=("states", "force"))
+    from ferlctl.artefacts import provenance
+    from ferlctl.cli import display
+    from ferlctl.features.ratings import RATINGS_KIND, simulated_ratings, write_ratings
+    from ferlctl.kinematics.states import read_states
+
+    claim(output, RATINGS_KIND, [states], force=force)
+    ratings = simulated_ratings(read_states(states), gt)
+    write_ratings(output, ratings, provenance("rate", [states], recorded))
+    high = [r.trace for r in ratings if r.start is not None and r.start > 0]
+    low = [r.trace for r in ratings if r.end is not None and r.end < 10]
+    display.out.print(
+        f"{output}: {len(ratings)} traces rated 0-10 by {gt}; {len(high)} start above 0"
+        + (f" ({','.join(map(str, high))})" if high else "")
+        + f", {len(low)} end below 10"
+    )
 
 
 def select_subspace(

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ferlctl.evaluate.metrics import best_constant, loses_to_constant, mean_se
-from ferlctl.evaluate.scoring import by_traces, constant_warnings, projection, training_traces
+from ferlctl.evaluate.scoring import by_traces, constant_warnings, contradiction_notes, projection, training_traces
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -503,6 +503,16 @@ def render(page: Page) -> str:
         if warnings
         else ""
     )
+    notes = contradiction_notes(report)
+    notes_block = (
+        '<div class="note" id="contradictions"><b>Imperfect traces.</b> Each member\'s traces were checked against '
+        "each other by networks trained without them (k-fold): a trace whose start scores above the others' ends, "
+        "whose end scores below their starts, or that runs the wrong way contradicts them.<ul>"
+        + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+        + "</ul></div>"
+        if notes
+        else ""
+    )
     shown = "; ".join(
         f"{n} traces: {_code(str(r.feature.path))} (MSE {_number(r.scores['all']['mse'])}, "
         f"median of {len(page.groups[n])})"
@@ -559,6 +569,7 @@ MSE_norm = MSE / mean MSE of 10 untrained networks normalised on the same traini
 paper). A feature must also beat the constant predictors (always 0, always the test-set mean): MSE_norm alone
 flatters features that are mostly zero.</p>
 {warning_block}
+{notes_block}
 <h2>Summary per number of traces</h2>
 {summary_table(report["groups"], page.groups, page.above_distinct)}
 

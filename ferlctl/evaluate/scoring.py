@@ -116,8 +116,48 @@ def feature_summary(result: FeatureResult) -> dict[str, Any]:
         "traces": result.traces,
         "subspace": "+".join(doc["subspace"]["groups"]),
         "subspace_mode": doc["subspace"]["mode"],
+        "labelled_traces": sorted(int(t) for t in doc["traces"].get("labels", {})),
+        "contradictions": _contradictions(doc),
         "metrics": result.scores,
     }
+
+
+def _contradictions(document: dict[str, Any]) -> dict[str, Any] | None:
+    """What feature.json says of the traces that contradict the others: the action and the flagged ids."""
+    found = document["traces"].get("contradictions")
+    if not found:
+        return None
+    reasons = {str(c["trace"]): c["reasons"] for c in found["checks"] if c["reasons"]}
+    return {"action": found["action"], "flagged": found["flagged"], "reasons": reasons}
+
+
+#: what learning did with flagged traces, in words
+ACTIONS = {
+    "warn": "kept as recorded",
+    "drop": "left out of training",
+    "flip": "trained reversed",
+    "relabel": "trained with estimated start/end labels",
+}
+
+
+def contradiction_notes(document: dict[str, Any]) -> list[str]:
+    """One sentence per member whose traces were checked and found to contradict each other; and the labels used."""
+    notes = []
+    for f in document["features"]:
+        found = f.get("contradictions")
+        if found and found["flagged"]:
+            why = "; ".join(f"{t} {' and '.join(r)}" for t, r in found["reasons"].items())
+            notes.append(
+                f"seed {f['seed']} ({f['traces']} traces): trace(s) {', '.join(map(str, found['flagged']))} contradict "
+                f"the others ({why}); {ACTIONS[found['action']]}."
+            )
+    labelled = [f for f in document["features"] if f.get("labelled_traces")]
+    if labelled:
+        notes.append(
+            f"{len(labelled)} of {len(document['features'])} members were trained with start/end labels (ratings) "
+            "on some or all of their traces."
+        )
+    return notes
 
 
 def constant_warnings(document: dict[str, Any]) -> list[str]:

@@ -5,7 +5,7 @@ Writing, loading and applying a feature directory is the feature store's job (``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -13,10 +13,11 @@ import torch
 
 from ferlctl.artefacts import read_json
 from ferlctl.errors import FeatureError, UsageError
+from ferlctl.features.contradictions import TraceChecks, check_traces, resolve
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.options import LearnOptions, SubspaceOrigin, TrainConfig
 from ferlctl.features.trainer import MemberData, TrainedMember, ferl_loss, train_ensemble
-from ferlctl.features.tuples import TraceSpec, TupleSet, build_tuples
+from ferlctl.features.tuples import TraceSpec, TupleSet, learning_tuples
 from ferlctl.progress import SILENT
 from ferlctl.seeding import Stream, baseline_seeds, rng
 from ferlctl.vocabulary import Order
@@ -81,6 +82,14 @@ class StatesData:
         """Training traces in the given order."""
         return [TraceSpec(self.rows[t], *self.labels.get(t, (None, None))) for t in trace_ids]
 
+    def with_labels(self, labels: dict[int, tuple[float | None, float | None]]) -> StatesData:
+        """The same states with these traces' start/end labels replaced (ratings given after recording)."""
+        unknown = sorted(set(labels) - set(self.rows))
+        if unknown:
+            msg = f"rated trace(s) {unknown} are not in the states (they hold {min(self.rows)}..{max(self.rows)})"
+            raise UsageError(msg, parameter="ratings", value=unknown)
+        return replace(self, labels={**self.labels, **labels})
+
     def columns(self, groups: list[str]) -> tuple[list[str], np.ndarray]:
         """Column names and the state matrix of a subspace."""
         names = self.layout.select(groups)
@@ -130,7 +139,7 @@ class Selection:
 
 
 def _tuples(data: StatesData, traces: list[int], options: LearnOptions) -> TupleSet:
-    return build_tuples(data.specs(traces), data.order, repeat=options.repeat, weight=options.equivalence_weight)
+    return learning_tuples(data.specs(traces), data.order, options)
 
 
 def select_subspaces(
@@ -188,6 +197,8 @@ class LearnedFeature:
     tuples: TupleSet
     selection: Selection | None
     baseline: dict[str, Any] = field(default_factory=dict)
+    checks: TraceChecks | None = None
+    trained: dict[int, TraceSpec] = field(default_factory=dict)  # trace id -> what was trained on
 
 
 def learn_features(
@@ -195,7 +206,8 @@ def learn_features(
     options: LearnOptions,
     progress: Progress = SILENT,
 ) -> list[LearnedFeature]:
-    """Select traces and subspace per seed, then train every seed (grouped by subspace) as an ensemble."""
+    """Select traces and subspace per seed, check the traces against each other, then train every seed
+    (grouped by subspace) as an ensemble."""
     traces_by_seed = {seed: choose_traces(data, options, seed) for seed in options.seeds}
     selections: dict[int, Selection] = {}
     if options.subspace is None:
@@ -208,10 +220,11 @@ def learn_features(
     for groups in sorted({tuple(g) for g in groups_by_seed.values()}):
         seeds = [s for s in options.seeds if tuple(groups_by_seed[s]) == groups]
         columns, x = data.columns(list(groups))
-        tuple_sets = {s: _tuples(data, traces_by_seed[s], options) for s in seeds}
-        members = [
-            MemberData(s, tuple_sets[s], np.concatenate([data.rows[t] for t in traces_by_seed[s]])) for s in seeds
-        ]
+        given = {s: dict(zip(traces_by_seed[s], data.specs(traces_by_seed[s]), strict=True)) for s in seeds}
+        checks = check_traces(x, given, data.order, options, progress)
+        specs = {s: resolve(given[s], checks.get(s)) for s in seeds}
+        tuple_sets = {s: learning_tuples(list(specs[s].values()), data.order, options) for s in seeds}
+        members = [MemberData(s, tuple_sets[s], np.concatenate([t.rows for t in specs[s].values()])) for s in seeds]
         progress.start(f"training {'+'.join(groups)} x{len(seeds)}", options.config.epochs)
         arch = Architecture(x.shape[1], options.config.layers, options.config.units)
         trained = train_ensemble(x, members, options.config, progress)
@@ -224,6 +237,8 @@ def learn_features(
                 tuple_sets[member.seed],
                 selections.get(member.seed),
                 untrained_baseline(arch, x[source.rows], member.seed),
+                checks.get(member.seed),
+                specs[member.seed],
             )
             for member, source in zip(trained, members, strict=True)
         )

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from ferlctl.errors import UsageError
+from ferlctl.vocabulary import Contradicting
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -65,6 +66,9 @@ class LearnOptions:
     selection_folds: int = 2  # 1: the paper's single split; 2: the halves also swap roles, scores averaged
     repeat: int = 5  # copies of every start-start / end-end tuple
     equivalence_weight: float = 10.0
+    contradicting: Contradicting = Contradicting.warn  # traces that contradict the others (contradictions.py)
+    check_folds: int = 5
+    check_epochs: int = 30
 
     def __post_init__(self) -> None:
         if self.selection_epochs < 1:
@@ -76,6 +80,10 @@ class LearnOptions:
             raise UsageError("must be 0 or more", parameter="repeat", value=self.repeat)
         if not (math.isfinite(self.equivalence_weight) and self.equivalence_weight > 0):
             raise UsageError("must be a positive number", parameter="equivalence_weight", value=self.equivalence_weight)
+        if self.check_folds < 2:
+            raise UsageError("must be at least 2", parameter="check_folds", value=self.check_folds)
+        if self.check_epochs < 1:
+            raise UsageError("must be at least 1", parameter="check_epochs", value=self.check_epochs)
         if self.trace_ids is not None and self.traces is not None:
             raise UsageError("give a number of traces or trace ids, not both", parameter="traces", value=self.traces)
         if self.trace_ids is not None and len(set(self.trace_ids)) != len(self.trace_ids):

@@ -74,7 +74,14 @@ def feature_document(
         "traces": {
             "ids": feature.traces,
             "order": data.order,
-            "states": int(sum(len(data.rows[t]) for t in feature.traces)),
+            "trained": sorted(feature.trained),
+            "labels": {
+                str(t): [spec.start_label, spec.end_label]
+                for t, spec in sorted(feature.trained.items())
+                if spec.start_label is not None or spec.end_label is not None
+            },
+            "contradictions": feature.checks.to_json() if feature.checks else None,
+            "states": int(sum(len(spec.rows) for spec in feature.trained.values())),
             "tuples": {
                 "monotonic": feature.tuples.monotonic,
                 "equivalence": feature.tuples.equivalence,

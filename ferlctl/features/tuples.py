@@ -4,16 +4,25 @@ Monotonicity: every ordered pair (s_i, s_j), i < j, of a trace, labelled by the 
 Indistinguishability: across traces, start-start and end-end pairs labelled 0.5, repeated (data
 augmentation, default 5x) and weighted (default 10x) as in the appendix "FERL Training Details".
 |D| before augmentation = sum_i C(n_i + 1, 2) + 2 C(N, 2), n_i + 1 being trace i's state count.
+
+Start/end labels (the person's ratings, in [0, 1]) enter as bonuses: a labelled state's output is
+compared as phi(s) - (label - default) * range, in every tuple it takes part in (its trace's
+monotonic tuples and the cross-trace ones), as the authors' reference code does. A trace rated
+start 0.6 / end 0.6 then no longer claims that its end is above its start.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ferlctl.errors import FeatureError
 from ferlctl.vocabulary import Order
+
+if TYPE_CHECKING:
+    from ferlctl.features.options import LearnOptions
 
 
 @dataclass(frozen=True)
@@ -27,7 +36,7 @@ class TraceSpec:
 
 @dataclass(frozen=True)
 class TupleSet:
-    """Tuples (a, b, y): P(phi(a) > phi(b)) = y; ``bonus_*`` are the labels entering as bonuses."""
+    """Tuples (a, b, y): P(phi(a) > phi(b)) = y; ``bonus_*``: label - default of labelled states, else 0."""
 
     a: np.ndarray
     b: np.ndarray
@@ -50,7 +59,13 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
         raise FeatureError(msg)
     starts_default, ends_default = Order(order).labels  # when the teacher gave no label
     y_mono = starts_default  # pair (s_i, s_j), i < j: is s_i the higher one?
-    firsts, seconds = [], []
+    for label in (lab for t in traces for lab in (t.start_label, t.end_label)):
+        if label is not None and not 0.0 <= label <= 1.0:
+            msg = f"label {label} is outside [0, 1]"
+            raise FeatureError(msg)
+    start_bonus = np.array([0.0 if t.start_label is None else t.start_label - starts_default for t in traces])
+    end_bonus = np.array([0.0 if t.end_label is None else t.end_label - ends_default for t in traces])
+    firsts, seconds, first_bonus, second_bonus = [], [], [], []
     for k, trace in enumerate(traces):
         if len(trace.rows) < 2:
             msg = f"trace {k} has {len(trace.rows)} state(s); a trace needs at least two"
@@ -58,30 +73,31 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
         i, j = np.triu_indices(len(trace.rows), 1)
         firsts.append(trace.rows[i])
         seconds.append(trace.rows[j])
+        first_bonus.append(np.where(i == 0, start_bonus[k], 0.0))
+        second_bonus.append(np.where(j == len(trace.rows) - 1, end_bonus[k], 0.0))
     mono_a, mono_b = np.concatenate(firsts), np.concatenate(seconds)
-    for label in (lab for t in traces for lab in (t.start_label, t.end_label)):
-        if label is not None and not 0.0 <= label <= 1.0:
-            msg = f"label {label} is outside [0, 1]"
-            raise FeatureError(msg)
     start_rows = np.array([t.rows[0] for t in traces])
     end_rows = np.array([t.rows[-1] for t in traces])
-    start_labels = np.array([starts_default if t.start_label is None else t.start_label for t in traces])
-    end_labels = np.array([ends_default if t.end_label is None else t.end_label for t in traces])
     first, second = np.triu_indices(len(traces), 1)  # pairs of traces first < second, once each
     eq_a = np.tile(np.concatenate([start_rows[second], end_rows[second]]), repeat)
     eq_b = np.tile(np.concatenate([start_rows[first], end_rows[first]]), repeat)
-    eq_bonus_a = np.tile(np.concatenate([start_labels[second], end_labels[second]]), repeat)
-    eq_bonus_b = np.tile(np.concatenate([start_labels[first], end_labels[first]]), repeat)
+    eq_bonus_a = np.tile(np.concatenate([start_bonus[second], end_bonus[second]]), repeat)
+    eq_bonus_b = np.tile(np.concatenate([start_bonus[first], end_bonus[first]]), repeat)
     n_mono, n_eq = len(mono_a), len(eq_a)
-    labelled = bool(np.any(start_labels != starts_default) or np.any(end_labels != ends_default))
+    labelled = bool(np.any(start_bonus != 0) or np.any(end_bonus != 0))
     return TupleSet(
         a=np.concatenate([mono_a, eq_a]).astype(np.int64),
         b=np.concatenate([mono_b, eq_b]).astype(np.int64),
         y=np.concatenate([np.full(n_mono, y_mono), np.full(n_eq, 0.5)]),
         weight=np.concatenate([np.ones(n_mono), np.full(n_eq, weight)]),
-        bonus_a=np.concatenate([np.zeros(n_mono), eq_bonus_a]),
-        bonus_b=np.concatenate([np.zeros(n_mono), eq_bonus_b]),
+        bonus_a=np.concatenate([*first_bonus, eq_bonus_a]),
+        bonus_b=np.concatenate([*second_bonus, eq_bonus_b]),
         monotonic=n_mono,
         equivalence=n_eq,
         labelled=labelled,
     )
+
+
+def learning_tuples(traces: list[TraceSpec], order: Order, options: LearnOptions) -> TupleSet:
+    """:func:`build_tuples` with the augmentation and weight that ``options`` ask for."""
+    return build_tuples(traces, order, repeat=options.repeat, weight=options.equivalence_weight)

@@ -1,0 +1,67 @@
+"""The k-fold check for traces that contradict the others, and what learning does with them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ferlctl.features import LearnOptions, StatesData
+from ferlctl.features.contradictions import check_traces, fold_split, resolve
+from ferlctl.kinematics.states import read_states
+from ferlctl.vocabulary import Contradicting
+from tests.features.helpers import line_states
+
+GOOD = [np.linspace(0.0, 1.0, 8) + 0.02 * k for k in range(5)]
+
+
+def _data(tmp_path: Path, odd: np.ndarray) -> StatesData:
+    return StatesData.from_states(read_states(line_states(tmp_path, [*GOOD, odd], [(None, None)] * 6)))
+
+
+def _checks(data: StatesData, action: Contradicting = Contradicting.warn) -> tuple[dict, dict]:
+    options = LearnOptions(contradicting=action, check_folds=3, check_epochs=30)
+    _, x = data.columns(["positions"])
+    given = {0: dict(zip(sorted(data.rows), data.specs(sorted(data.rows)), strict=True))}
+    return given, check_traces(x, given, data.order, options)
+
+
+def test_folds_hold_every_trace_out_once() -> None:
+    split = fold_split([3, 5, 8, 13, 21, 34, 55], 3, seed=4)
+    assert sorted(t for fold in split for t in fold) == [3, 5, 8, 13, 21, 34, 55]
+    assert [len(f) for f in split] == [3, 2, 2]
+    assert split == fold_split([3, 5, 8, 13, 21, 34, 55], 3, seed=4)
+
+
+@pytest.mark.parametrize(
+    ("odd", "reason"),
+    [(np.linspace(1.2, 1.5, 8), "starts high"), (np.linspace(1.0, 0.0, 8), "runs the wrong way")],
+)
+def test_a_contradicting_trace_is_flagged_and_acted_on(tmp_path: Path, odd: np.ndarray, reason: str) -> None:
+    data = _data(tmp_path, odd)
+    given, checks = _checks(data)
+    check = checks[0]
+    assert check.flagged == [5], [c.to_json() for c in check.checks]
+    assert reason in check.checks[5].reasons
+    assert all(not c.reasons for c in check.checks[:5])
+    assert list(resolve(given[0], check)) == [0, 1, 2, 3, 4, 5]  # warn changes nothing
+    dropped = resolve(given[0], _checks(data, Contradicting.drop)[1][0])
+    assert list(dropped) == [0, 1, 2, 3, 4]
+    flipped = resolve(given[0], _checks(data, Contradicting.flip)[1][0])[5]
+    assert np.array_equal(flipped.rows, given[0][5].rows[::-1])
+    relabelled = resolve(given[0], _checks(data, Contradicting.relabel)[1][0])[5]
+    reasons = check.checks[5].reasons
+    if "starts high" in reasons:  # the flagged end gets the fold network's estimate as its label
+        assert relabelled.start_label is not None and relabelled.start_label > 0.5
+    if "ends low" in reasons:
+        assert relabelled.end_label is not None and relabelled.end_label < 0.5
+    assert relabelled.start_label is not None or relabelled.end_label is not None
+
+
+def test_rated_and_short_trace_sets_are_not_checked(tmp_path: Path) -> None:
+    rated = line_states(tmp_path, GOOD[:3], [(0.0, 1.0)] * 3)
+    data = StatesData.from_states(read_states(rated))
+    assert _checks(data)[1] == {}
+    short = StatesData.from_states(read_states(line_states(tmp_path, GOOD[:2], [(None, None)] * 2)))
+    assert _checks(short)[1] == {}
