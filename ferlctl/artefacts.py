@@ -204,6 +204,10 @@ def artefact_kind(path: Path) -> str | None:
         if path.suffix == ".html":  # a page that states its kind in its head
             found = re.search(rb'<meta name="ferlctl-artefact" content="(ferlctl\.[a-z.-]+)"', path.read_bytes()[:4096])
             return found.group(1).decode() if found else None
+        if path.suffix == ".csv":  # a ratings CSV names its kind on its first (comment) line
+            with path.open() as handle:
+                first = handle.readline()
+            return first[2:].split()[0] if first.startswith("# ferlctl.") else None
         if path.suffix == ".parquet":
             metadata = pq.read_schema(path).metadata or {}
             stage = json.loads(metadata.get(b"ferlctl.provenance", b"{}")).get("stage")

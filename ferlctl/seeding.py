@@ -17,6 +17,9 @@
 |                     |                                        | traces                                  |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
+| ``Stream.checks``   | ``numpy.default_rng([seed, 8])``       | which traces each check fold holds out  |
+| trace checks        | seeds ``1_000_003 * (seed + 1)``       | the fold networks that check a member's |
+|                     | ``+ 500_000 + k``                      | traces for contradictions               |
 
 Streams are independent (numpy's SeedSequence spawns distinct states for distinct entropy), so
 changing how many traces are drawn never changes a member's batches or weights.
@@ -29,6 +32,7 @@ from enum import IntEnum
 import numpy as np
 
 _BASELINE_STRIDE = 1_000_003
+_CHECK_OFFSET = 500_000
 
 
 class Stream(IntEnum):
@@ -42,6 +46,7 @@ class Stream(IntEnum):
     irl = 5
     objects = 6
     bootstrap = 7
+    checks = 8
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:
@@ -55,3 +60,11 @@ def baseline_seeds(seed: int, count: int) -> list[int]:
     Disjoint from every member seed below 1,000,002, so a baseline never equals a trained member's start.
     """
     return [_BASELINE_STRIDE * (seed + 1) + i for i in range(count)]
+
+
+def check_seeds(seed: int, count: int) -> list[int]:
+    """Initialisation seeds of the fold networks that check a member's traces for contradictions.
+
+    In the same stride as :func:`baseline_seeds`, past its ten, so they never meet a member or a baseline.
+    """
+    return [_BASELINE_STRIDE * (seed + 1) + _CHECK_OFFSET + k for k in range(count)]

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ferlctl.evaluate.metrics import best_constant, loses_to_constant, mean_se
-from ferlctl.evaluate.scoring import by_traces, constant_warnings, projection, training_traces
+from ferlctl.evaluate.scoring import by_traces, constant_warnings, contradiction_notes, projection, training_traces
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -558,6 +558,16 @@ def render(page: Page) -> str:
         if warnings
         else ""
     )
+    notes = contradiction_notes(report)
+    notes_block = (
+        '<div class="note" id="contradictions"><b>Imperfect traces.</b> Each member\'s traces were checked against '
+        "each other by networks trained without them (k-fold): a trace whose start scores above the others' ends, "
+        "whose end scores below their starts, or that runs the wrong way contradicts them.<ul>"
+        + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+        + "</ul></div>"
+        if notes
+        else ""
+    )
     shown = "; ".join(
         f"{n} traces: {_code(str(r.feature.path))} (MSE {_number(r.scores['all']['mse'])}, "
         f"median of {len(page.groups[n])})"
@@ -581,6 +591,7 @@ paper). A feature must also beat the constant predictors (always 0, always the t
 flatters features that are mostly zero. Balanced MSE = mean of the MSE where the ground truth is &gt; 0 and where
 it is not, so the few states where a sparse feature matters count as much as the many where it is 0.</p>
 {warning_block}
+{notes_block}
 <h2>Summary per number of traces</h2>
 {summary_table(report["groups"], page.groups, page.above_distinct)}
 
