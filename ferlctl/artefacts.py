@@ -140,8 +140,9 @@ def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tu
     if not path.is_file():
         msg = f"{path}: a folder, not a {kind} file"
         raise ArtefactError(msg)
-    try:
-        table = pq.read_table(path)
+    try:  # one file, read directly: pq.read_table would import pyarrow.dataset and pandas (~0.4 s)
+        with pq.ParquetFile(path) as parquet:
+            table = parquet.read()
     except (pa.ArrowException, OSError) as err:
         msg = f"{path}: not a readable Parquet {kind} ({err})"
         raise ArtefactError(msg) from None

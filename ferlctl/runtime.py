@@ -1,10 +1,35 @@
-"""Process-wide compute settings: torch thread count, chosen deliberately for small tensors."""
+"""Process-wide compute settings: torch threads and worker processes, chosen deliberately for small tensors.
+
+Worker processes are forked (Linux only): a child starts with the parent's imported modules and
+inputs in its memory, so nothing is re-imported and no input crosses a process boundary; what a
+child sends back is raw bytes (see :func:`run_forked`), never a pickle.
+"""
 
 from __future__ import annotations
 
 import os
+import select
+import signal
+import sys
+import traceback
+from typing import TYPE_CHECKING, NoReturn
 
-from ferlctl.errors import UsageError
+from ferlctl import errors
+from ferlctl.errors import FerlError, UsageError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+#: Whether worker processes can be forked here (macOS forbids fork after some system libraries, Windows has none).
+CAN_FORK = sys.platform.startswith("linux")
+_workers = 1
+
+
+def cores() -> int:
+    """CPU cores this process may run on (its affinity mask, as under Slurm or taskset), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def set_threads(threads: int) -> int:
@@ -18,9 +43,136 @@ def set_threads(threads: int) -> int:
     return threads
 
 
-def threads_for_ensemble(requested: int | None, members: int) -> int:
-    """The requested thread count or, by default, what measured fastest here: one thread for a single network
-    (two were 15% slower), two for an ensemble of four or more (10 seeds: 6.3 s instead of 8.7 s)."""
-    if requested is not None:
-        return requested
-    return min(2, os.cpu_count() or 1) if members >= 4 else 1
+def set_workers(count: int) -> int:
+    """Set how many worker processes an ensemble's training may use (1: in this process); returns it."""
+    global _workers  # noqa: PLW0603 -- a process-wide setting, like torch's thread count
+    if count < 1 or count > cores() * 4:
+        raise UsageError(f"choose between 1 and {cores() * 4}", parameter="jobs", value=count)
+    if count > 1 and not CAN_FORK:
+        raise UsageError("worker processes need Linux (fork); use 1", parameter="jobs", value=count)
+    _workers = count
+    return count
+
+
+def workers() -> int:
+    """The worker processes set by :func:`set_workers` (1 unless a command chose more)."""
+    return _workers
+
+
+def ensemble_compute(threads: int | None, jobs: int | None, members: int) -> tuple[int, int]:
+    """(worker processes, torch threads each) for training ``members`` networks, as measured fastest here.
+
+    By default one process per core for ensembles of 4 or more, each with one torch thread (members are
+    independent, so two processes ran 10 seeds 1.6-1.8x faster than one; two torch threads in one process
+    1.16x, and far slower when the cores are shared), else one process and one thread. A thread count given
+    alone keeps its old meaning, one process with that many threads, so batches that pass one thread per
+    job do not oversubscribe the machine.
+    """
+    if jobs is not None and jobs > 1 and threads is not None and threads > 1:
+        msg = "worker processes use one torch thread each; give `jobs` or `threads`, not both"
+        raise UsageError(msg, parameter="threads", value=threads)
+    if jobs is None:
+        jobs = min(cores(), members) if threads is None and members >= 4 and CAN_FORK else 1
+    if threads is None:
+        threads = 1 if jobs > 1 or members < 4 or CAN_FORK else min(2, cores())
+    return jobs, threads
+
+
+def run_forked(
+    tasks: Sequence[Callable[[Callable[[], None]], bytes]],
+    on_tick: Callable[[int], None],
+    describe: Callable[[int], str],
+) -> list[bytes]:
+    """Run every task in a forked child, in parallel; returns their results in order.
+
+    A task gets a ``tick`` function (one unit of progress, reported to ``on_tick(task)`` as it happens)
+    and returns bytes. Protocol on each child's pipe: one byte ``.`` per tick, then ``R`` and the result,
+    or ``E``, the error class name, a newline and the message. A child that raised, or died without a
+    result (killed, out of memory), makes this raise one :class:`FerlError` naming it (``describe(task)``);
+    the other children are then killed. Children share the parent's memory copy-on-write and leave with
+    ``os._exit`` (no atexit handlers, no flushing of the parent's streams).
+    """
+    children: dict[int, tuple[int, int]] = {}  # read fd -> (task, pid)
+    buffers: dict[int, bytearray] = {}
+    try:
+        for task, work in enumerate(tasks):
+            read_fd, write_fd = os.pipe()
+            pid = os.fork()
+            if pid == 0:  # the child: never returns
+                os.close(read_fd)
+                _child(work, write_fd)
+            os.close(write_fd)
+            children[read_fd] = (task, pid)
+            buffers[read_fd] = bytearray()
+        results: dict[int, bytes] = {}
+        open_fds = set(children)
+        while open_fds:
+            ready, _, _ = select.select(list(open_fds), [], [])
+            for fd in ready:
+                chunk = os.read(fd, 1 << 16)
+                task = children[fd][0]
+                if chunk:
+                    buffer = buffers[fd]
+                    if buffer:  # past the ticks: the result streams in
+                        buffer += chunk
+                        continue
+                    ticks = len(chunk) - len(chunk.lstrip(b"."))
+                    for _ in range(ticks):
+                        on_tick(task)
+                    buffer += chunk[ticks:]
+                    continue
+                open_fds.discard(fd)
+                os.close(fd)
+                _, status = os.waitpid(children[fd][1], 0)
+                children[fd] = (task, 0)
+                results[task] = _outcome(bytes(buffers[fd]), status, describe(task))
+        return [results[task] for task in range(len(tasks))]
+    finally:
+        for fd, (_, pid) in children.items():
+            if pid:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                os.close(fd)
+
+
+def _child(work: Callable[[Callable[[], None]], bytes], fd: int) -> NoReturn:
+    """A forked child's whole life: run the task, write ticks and the outcome to ``fd``, leave."""
+    code = 0
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C: the parent reports it and reaps the children
+    # Fresh stdio objects: a parent thread (a progress bar) may have held the old ones' locks at fork time.
+    sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115 -- lives as long as the child
+    sys.stderr = open(2, "w", closefd=False)  # noqa: SIM115
+    try:
+        result = b"R" + work(lambda: _write(fd, b"."))
+    except FerlError as err:
+        result = f"E{type(err).__name__}\n{err}".encode()
+    except BaseException as err:  # reported to the parent, which raises
+        traceback.print_exc()
+        result = f"E\n{type(err).__name__}: {err}".encode()
+        code = 1
+    try:
+        _write(fd, result)
+    except OSError:
+        code = 1
+    os._exit(code)
+
+
+def _write(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view) :]
+
+
+def _outcome(message: bytes, status: int, name: str) -> bytes:
+    """A child's result, or the one-line error of its failure."""
+    if message[:1] == b"R" and os.waitstatus_to_exitcode(status) == 0:
+        return message[1:]
+    if message[:1] == b"E":
+        kind, _, text = message[1:].decode(errors="replace").partition("\n")
+        error = getattr(errors, kind, None)
+        if isinstance(error, type) and issubclass(error, FerlError):
+            raise error(text)
+        raise FerlError(f"{name} failed: {text}")
+    code = os.waitstatus_to_exitcode(status)
+    how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
+    raise FerlError(f"{name} died before finishing ({how})")

@@ -9,6 +9,7 @@ import typer
 
 from ferlctl.cli.options import (
     ForceOption,
+    JobsOption,
     OutputFile,
     SeedsOption,
     ThreadsOption,
@@ -85,6 +86,7 @@ def learn_feature(
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
     threads: ThreadsOption = None,
+    jobs: JobsOption = None,
     force: ForceOption = False,
 ) -> None:
     """Learn a feature from feature traces with the FERL preference loss (paper Eq. 1-3)."""
@@ -94,7 +96,7 @@ def learn_feature(
     from ferlctl.errors import UsageError
     from ferlctl.features.learn import learn_features, subspace_from_file
     from ferlctl.features.store import write_features
-    from ferlctl.runtime import set_threads, threads_for_ensemble
+    from ferlctl.runtime import ensemble_compute, set_threads, set_workers
 
     if subspace_from is not None and subspace != "auto":
         raise UsageError("give either `subspace` or `subspace_from`")
@@ -115,7 +117,9 @@ def learn_feature(
     )
     kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
     claim(output, kind, [states, subspace_from], force=force)
-    threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
+    set_workers(jobs)
+    threads = set_threads(threads)
     data = _states_data(states)
     with display.progress_bar("learning") as bar:
         learned = learn_features(data, options, bar)
@@ -156,6 +160,7 @@ def select_subspace(
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
     threads: ThreadsOption = None,
+    jobs: JobsOption = None,
     force: ForceOption = False,
 ) -> None:
     """Choose the input subspace: train each candidate on half the traces, score the FERL loss on the rest."""
@@ -163,7 +168,7 @@ def select_subspace(
     from ferlctl.artefacts import provenance, write_json
     from ferlctl.cli import display
     from ferlctl.features.learn import select_subspace_document
-    from ferlctl.runtime import set_threads, threads_for_ensemble
+    from ferlctl.runtime import ensemble_compute, set_threads, set_workers
 
     options = LearnOptions(
         candidates=parse_candidates(candidates),
@@ -174,7 +179,9 @@ def select_subspace(
         selection_folds=selection_folds,
     )
     claim(output, "ferlctl.subspace", [states], force=force)
-    set_threads(threads_for_ensemble(threads, len(options.seeds)))
+    jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
+    set_workers(jobs)
+    set_threads(threads)
     data = _states_data(states)
     with display.progress_bar("selecting") as bar:
         document = select_subspace_document(data, options, provenance("select-subspace", [states], recorded), bar)

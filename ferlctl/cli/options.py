@@ -129,7 +129,13 @@ SeedsOption = Annotated[
 ]
 ThreadsOption = Annotated[
     int | None,
-    typer.Option("--threads", metavar="N", help="torch threads (default: 1 for one network, 2 for ensembles of 4+)."),
+    typer.Option("--threads", metavar="N", help="torch threads (default 1; given without --jobs: one process)."),
+]
+JobsOption = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs", metavar="N", help="Worker processes for an ensemble's members (default: one per core for 4+ seeds)."
+    ),
 ]
 ForceOption = Annotated[
     bool, typer.Option("--force", help="Replace an existing ferlctl artefact of another kind at the output.")

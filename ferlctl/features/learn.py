@@ -161,15 +161,15 @@ def select_subspaces(
     for candidate in options.candidates:
         name = "+".join(candidate)
         _, x = data.columns(list(candidate))
-        for fold in folds:
-            members = [
-                MemberData(seed, _tuples(data, train, options), np.concatenate([data.rows[t] for t in train]))
-                for seed, (train, _test) in fold.items()
-            ]
-            for member, (seed, (_train, test)) in zip(train_ensemble(x, members, config), fold.items(), strict=True):
-                rows = np.concatenate([data.rows[t] for t in test])
-                loss = ferl_loss(x, member.params, _tuples(data, test, options), rows)
-                scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
+        runs = [(seed, train, test) for fold in folds for seed, (train, test) in fold.items()]  # one ensemble
+        members = [
+            MemberData(seed, _tuples(data, train, options), np.concatenate([data.rows[t] for t in train]))
+            for seed, train, _test in runs
+        ]
+        for member, (seed, _train, test) in zip(train_ensemble(x, members, config), runs, strict=True):
+            rows = np.concatenate([data.rows[t] for t in test])
+            loss = ferl_loss(x, member.params, _tuples(data, test, options), rows)
+            scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
         progress.advance(1)
     return [
         Selection(seed, train, test, scores[seed], min(scores[seed], key=scores[seed].__getitem__), len(folds))

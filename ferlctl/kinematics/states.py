@@ -97,14 +97,25 @@ def read_states(path: Path, kind: str = "states") -> States:
         odd = next(c for c in layout.columns if c not in numeric)
         msg = f"{path}: column {odd} holds {table.schema.field(odd).type}, not numbers"
         raise ArtefactError(msg)
-    x = np.column_stack([table.column(c).to_numpy() for c in layout.columns]).astype(np.float64)
+    x = np.column_stack([_values(table, c, path) for c in layout.columns]).astype(np.float64)
     if not np.isfinite(x).all():
         row = int(np.argwhere(~np.isfinite(x))[0][0])
         msg = f"{path}: row {row} holds a non-finite state value"
         raise ArtefactError(msg)
-    trace = table.column("trace").to_numpy()
-    step = table.column("step").to_numpy()
-    return States(x, layout, trace, step, meta, str(path))
+    return States(x, layout, _values(table, "trace", path), _values(table, "step", path), meta, str(path))
+
+
+def _values(table: pa.Table, column: str, path: Path) -> np.ndarray:
+    """A numeric column as a numpy array, from its Arrow buffer: ``to_numpy`` imports pandas if installed (0.4 s)."""
+    array = table.column(column).combine_chunks()
+    if not (pa.types.is_floating(array.type) or pa.types.is_integer(array.type)):
+        msg = f"{path}: column {column} holds {array.type}, not numbers"
+        raise ArtefactError(msg)
+    if array.null_count:
+        msg = f"{path}: column {column} has missing values"
+        raise ArtefactError(msg)
+    dtype = np.dtype(array.type.to_pandas_dtype())
+    return np.frombuffer(array.buffers()[1], dtype, len(array), array.offset * dtype.itemsize).copy()
 
 
 def check_joints(model: RobotModel, joints: list[str], where: str) -> None:

@@ -38,3 +38,18 @@ def test_bad_inputs(tmp_path: Path) -> None:
     pq.write_table(no_cols, tmp_path / "cols.parquet")
     assert_user_error(run_cli("learn-feature", tmp_path / "cols.parquet", "-o", tmp_path / "f"), 1, "ee.y")
     assert not (tmp_path / "f").exists()
+
+
+def test_worker_processes_change_nothing_but_the_time(tmp_path: Path) -> None:
+    """Four seeds in two forked workers equal the same seeds in one process (``--threads`` alone: no workers)."""
+    from safetensors.numpy import load_file
+
+    traces = [np.linspace(0, 1, 8) + 0.01 * k for k in range(4)]
+    states = line_states(tmp_path, traces, [(None, None)] * 4)
+    common = ("learn-feature", states, "--subspace", "positions", "--seeds", "0-3", "--epochs", "3")
+    assert run_cli(*common, "--jobs", "2", "-o", tmp_path / "two").code == 0
+    assert run_cli(*common, "--threads", "1", "-o", tmp_path / "one").code == 0
+    for seed in range(4):
+        two, one = (load_file(tmp_path / d / f"seed-{seed}" / "weights.safetensors") for d in ("two", "one"))
+        assert two.keys() == one.keys()
+        assert all(np.array_equal(two[k], one[k]) for k in two)

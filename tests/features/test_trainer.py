@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import os
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from ferlctl.features import TrainConfig
+from ferlctl import runtime
+from ferlctl.errors import FeatureError, FerlError
+from ferlctl.features import TrainConfig, trainer
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.trainer import (
     MemberData,
@@ -17,7 +21,7 @@ from ferlctl.features.trainer import (
     stacked_gradients,
     train_ensemble,
 )
-from ferlctl.features.tuples import build_tuples
+from ferlctl.features.tuples import TraceSpec, build_tuples
 from tests.conftest import run_cli
 from tests.features.helpers import line_states, phi_at, specs_of
 
@@ -42,15 +46,14 @@ def test_hand_written_gradients_equal_autograd() -> None:
     ba, bb = torch.rand(2, 4, generator=gen, dtype=torch.float64), torch.rand(2, 4, generator=gen, dtype=torch.float64)
     members = [init_member(arch, e, torch.float64) for e in range(2)]
     params = [torch.stack([m[i] for m in members]) for i in range(len(members[0]))]
-    grads = [torch.zeros_like(p) for p in params]
-    stacked_gradients(params, grads, x, y, w, ba, bb)
+    grads = stacked_gradients(params, x, torch.stack([y, 1 - y], 1), torch.stack([w, w], 1), torch.stack([ba, bb], 1))
     for e in range(2):
         leaf = [p.clone().requires_grad_(True) for p in members[e]]
         f = forward_raw(leaf, x[e])
         delta = (f[:4] - ba[e]) - (f[4:] - bb[e])
         (torch.nn.functional.binary_cross_entropy_with_logits(delta, y[e], weight=w[e], reduction="sum")).backward()
         for got, want in zip(grads, leaf, strict=True):
-            assert torch.allclose(got[e], want.grad, atol=1e-12)
+            assert torch.allclose(got[e].view_as(want), want.grad, atol=1e-12)
 
 
 def test_trainer_equals_torch_adam_with_autograd() -> None:
@@ -69,12 +72,12 @@ def test_trainer_equals_torch_adam_with_autograd() -> None:
         for _ in range(config.epochs):
             batches = epoch_batches([MemberData(11, tuples, np.arange(12))], [shuffles], config.batch)
             for idx, y, w, on in zip(
-                batches["idx"][0], batches["y"][0], batches["w"][0], batches["active"][0], strict=True
+                batches["idx"][:, 0], batches["y"][:, 0], batches["w"][:, 0], batches["active"][:, 0], strict=True
             ):
                 assert on
                 f = forward_raw(params, states[idx])
                 delta = f[: config.batch] - f[config.batch :]
-                loss = torch.nn.functional.binary_cross_entropy_with_logits(delta, y, weight=w, reduction="sum")
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(delta, y[0], weight=w[0], reduction="sum")
                 optimiser.zero_grad()
                 loss.backward()
                 optimiser.step()
@@ -97,6 +100,82 @@ def test_same_seed_same_weights_and_ensemble_members_equal_solo_runs() -> None:
         assert torch.equal(a, b)
         assert torch.equal(a, c)
     assert solo.losses == mixed[1].losses
+
+
+def test_members_of_a_large_ensemble_on_the_same_tuples_equal_solo_runs() -> None:
+    """Nine members on one tuple set: every step updates all of them at once, as one batch of kernels."""
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(40, 6)).astype(np.float32)
+    tuples = build_tuples(specs_of([10, 10, 10, 10]), "increasing")
+    config = TrainConfig(epochs=20, units=16)
+    seeds = [5, *range(100, 108)]
+    ensemble = train_ensemble(x, [MemberData(s, tuples, np.arange(40)) for s in seeds], config)
+    for e in (0, 4):
+        solo = train_ensemble(x, [MemberData(seeds[e], tuples, np.arange(40))], config)[0]
+        assert all(torch.equal(a, b) for a, b in zip(solo.params, ensemble[e].params, strict=True))
+
+
+class _Count:
+    def __init__(self) -> None:
+        self.done = 0
+
+    def start(self, label: str, total: int) -> None:
+        """Unused."""
+
+    def advance(self, count: int = 1) -> None:
+        self.done += count
+
+
+def _five_members() -> tuple[np.ndarray, list[MemberData]]:
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(60, 5)).astype(np.float32)
+    lengths = ([10, 10, 10], [10, 10, 10, 10, 10, 10], [10, 10], [10, 10, 10, 10], [10, 10, 10, 10, 10])
+    starts = [0, 0, 20, 10, 0]
+    members = []
+    for seed, (start, sizes) in enumerate(zip(starts, lengths, strict=True)):
+        specs = [TraceSpec(t.rows + start) for t in specs_of(sizes)]
+        members.append(MemberData(seed, build_tuples(specs, "increasing"), np.arange(start, start + sum(sizes))))
+    return x, members
+
+
+def test_worker_processes_train_the_same_members(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two forked workers give every member bit for bit as one process does, and report every epoch."""
+    x, members = _five_members()
+    config = TrainConfig(epochs=4, units=16)
+    alone = train_ensemble(x, members, config)
+    monkeypatch.setattr(runtime, "_workers", 2)
+    progress = _Count()
+    split = train_ensemble(x, members, config, progress)
+    assert progress.done == config.epochs
+    for a, b in zip(alone, split, strict=True):
+        assert a.seed == b.seed
+        assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
+        assert (a.losses, a.minimum, a.maximum, a.degenerate) == (b.losses, b.minimum, b.maximum, b.degenerate)
+
+
+def test_a_worker_that_dies_or_fails_is_one_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    x, members = _five_members()
+    monkeypatch.setattr(runtime, "_workers", 2)
+    parent = os.getpid()
+    train = trainer._train_flushed
+
+    def dying(*args: object) -> object:
+        if os.getpid() != parent and 0 in [m.seed for m in args[1]]:  # type: ignore[attr-defined]
+            os.kill(os.getpid(), signal.SIGKILL)
+        return train(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(trainer, "_train_flushed", dying)
+    with pytest.raises(
+        FerlError, match=r"^training worker \d of 2 \(seeds [0-9, ]+\) died before finishing \(killed by SIGKILL\)$"
+    ):
+        train_ensemble(x, members, TrainConfig(epochs=2, units=8))
+
+    def failing(*args: object) -> object:
+        raise FeatureError("the states hold no finite values")
+
+    monkeypatch.setattr(trainer, "_train_flushed", failing)
+    with pytest.raises(FeatureError, match=r"^the states hold no finite values$"):
+        train_ensemble(x, members, TrainConfig(epochs=2, units=8))
 
 
 def test_end_labels_enter_as_bonus(tmp_path: Path) -> None:
