@@ -223,17 +223,11 @@ def evaluate_reward(
         (tmp / "report.html").write_text(page)
     rows = []
     for method, entry in study.document["methods"].items():
-        regret = entry["behaviour"]["regret"]["mean"] if entry["behaviour"] else None
+        planned = entry["behaviour"]
         for amount, mse in entry["mse"].items():
-            rows.append(
-                (
-                    method,
-                    amount,
-                    str(mse["n"]),
-                    f"{mse['mean']:.4f} ± {mse['sem']:.4f}",
-                    f"{regret:.3f}" if regret is not None else "-",
-                )
-            )
+            shown = planned and amount.isdigit() and int(amount) in planned["amounts"]
+            regret = f"{planned['regret']['mean']:.3f}" if shown else "-"
+            rows.append((method, amount, str(mse["n"]), f"{mse['mean']:.4f} ± {mse['sem']:.4f}", regret))
     display.table(
         f"{output}: {len(files)} reward(s) against {truth}", ("method", "N", "seeds", "reward MSE", "mean regret"), rows
     )
