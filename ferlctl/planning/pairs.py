@@ -64,16 +64,16 @@ def ee_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return result
 
 
-def pairs_from_arrays(model: RobotModel, starts: np.ndarray, goals: np.ndarray) -> Pairs:
+def pairs_from_arrays(model: RobotModel, starts: np.ndarray, goals: np.ndarray, *, table: bool = True) -> Pairs:
     """Pairs from given configurations (rad), with their EE distances; every end must lie within the robot's
-    joint limits and keep the EE above the table limit (a plan cannot hold the constraint at its ends)."""
+    joint limits and, with ``table``, keep the EE above the table limit (a plan cannot hold it at its ends)."""
     s, g = np.atleast_2d(np.asarray(starts, np.float64)), np.atleast_2d(np.asarray(goals, np.float64))
     Pairs(s, g, list(model.joint_names), np.zeros(len(s)))  # shapes and finiteness, before the kinematics
     ends = {"starts": ee_positions(model, s), "goals": ee_positions(model, g)}
     for name, q in (("starts", s), ("goals", g)):
         model.check_limits(q, name)
         low = np.flatnonzero(ends[name][:, 2] < TABLE_LIMIT)
-        if len(low):
+        if table and len(low):
             z = ends[name][low[0], 2]
             msg = f"{name} row {low[0]}: the end effector is at z = {z:.3f} m, below the table limit {TABLE_LIMIT} m"
             raise KinematicsError(msg)
@@ -115,7 +115,7 @@ def generate_pairs(
         kept.append(draw[keep])
         have += int(keep.sum())
     chosen = np.concatenate(kept)[:count]
-    return pairs_from_arrays(model, chosen[:, 0], chosen[:, 1])
+    return pairs_from_arrays(model, chosen[:, 0], chosen[:, 1], table=min_height is not None)
 
 
 def _columns(joints: list[str]) -> list[str]:

@@ -349,7 +349,7 @@ def is_corrections_artefact(path: Path) -> bool:
 
 
 def load_correction(path: Path, options: CorrectionOptions | None = None) -> Correction:
-    """A correction from a corrections artefact (ingest --kind corrections) or straight from a recording."""
+    """A correction from a corrections artefact (``ingest`` of kind corrections) or straight from a recording."""
     if path.suffix == ".parquet" and path.is_file():
         if not is_corrections_artefact(path):
             msg = f"{path}: a Parquet file but no corrections artefact (ingest the recording with `kind` corrections)"
