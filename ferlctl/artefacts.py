@@ -6,6 +6,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator, Mapping
@@ -140,8 +141,9 @@ def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tu
     if not path.is_file():
         msg = f"{path}: a folder, not a {kind} file"
         raise ArtefactError(msg)
-    try:
-        table = pq.read_table(path)
+    try:  # one file, read directly: pq.read_table would import pyarrow.dataset and pandas (~0.4 s)
+        with pq.ParquetFile(path) as parquet:
+            table = parquet.read()
     except (pa.ArrowException, OSError) as err:
         msg = f"{path}: not a readable Parquet {kind} ({err})"
         raise ArtefactError(msg) from None
@@ -200,6 +202,13 @@ def artefact_kind(path: Path) -> str | None:
         if path.suffix == ".json":
             schema = json.loads(path.read_text()).get("schema")
             return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None
+        if path.suffix == ".html":  # a page that states its kind in its head
+            found = re.search(rb'<meta name="ferlctl-artefact" content="(ferlctl\.[a-z.-]+)"', path.read_bytes()[:4096])
+            return found.group(1).decode() if found else None
+        if path.suffix == ".csv":  # a ratings CSV names its kind on its first (comment) line
+            with path.open() as handle:
+                first = handle.readline()
+            return first[2:].split()[0] if first.startswith("# ferlctl.") else None
         if path.suffix == ".parquet":
             metadata = pq.read_schema(path).metadata or {}
             stage = json.loads(metadata.get(b"ferlctl.provenance", b"{}")).get("stage")
@@ -220,6 +229,8 @@ def _directory_kind(path: Path) -> str | None:
     entries = list(path.iterdir())
     if entries and all(e.name.startswith("seed-") and (e / "feature.json").is_file() for e in entries):
         return "ferlctl.ensemble"
+    if entries and all(e.name.startswith("seed-") and (e / "REWARD.json").is_file() for e in entries):
+        return _directory_kind(entries[0])  # one reward per seed: the kind of its members
     return "ferlctl.empty" if not entries else None
 
 

@@ -11,8 +11,15 @@
 | ``Stream.demos``    | ``numpy.default_rng([seed, 4])``       | which demonstrations a run uses, the    |
 |                     |                                        | simulated demonstrator's noise          |
 | ``Stream.irl``      | ``numpy.default_rng([seed, 5])``       | IRL pair order and induced-sample noise |
+| ``Stream.objects``  | ``numpy.default_rng([seed, 6])``       | object positions per simulated trace    |
+|                     |                                        | (a scene's ``per_trace`` ranges)        |
+| ``Stream.bootstrap``| ``numpy.default_rng([seed, 7])``       | a member's bootstrap resample of its    |
+|                     |                                        | traces                                  |
 | network init        | ``torch.Generator().manual_seed(seed)``| a member's initial weights              |
 | untrained baselines | seeds ``1_000_003 * (seed + 1) + i``   | the paper's random-network reference    |
+| ``Stream.checks``   | ``numpy.default_rng([seed, 8])``       | which traces each check fold holds out  |
+| trace checks        | seeds ``1_000_003 * (seed + 1)``       | the fold networks that check a member's |
+|                     | ``+ 500_000 + k``                      | traces for contradictions               |
 
 Streams are independent (numpy's SeedSequence spawns distinct states for distinct entropy), so
 changing how many traces are drawn never changes a member's batches or weights.
@@ -25,6 +32,7 @@ from enum import IntEnum
 import numpy as np
 
 _BASELINE_STRIDE = 1_000_003
+_CHECK_OFFSET = 500_000
 
 
 class Stream(IntEnum):
@@ -36,6 +44,9 @@ class Stream(IntEnum):
     pushes = 3
     demos = 4
     irl = 5
+    objects = 6
+    bootstrap = 7
+    checks = 8
 
 
 def rng(seed: int, stream: Stream = Stream.main) -> np.random.Generator:
@@ -49,3 +60,11 @@ def baseline_seeds(seed: int, count: int) -> list[int]:
     Disjoint from every member seed below 1,000,002, so a baseline never equals a trained member's start.
     """
     return [_BASELINE_STRIDE * (seed + 1) + i for i in range(count)]
+
+
+def check_seeds(seed: int, count: int) -> list[int]:
+    """Initialisation seeds of the fold networks that check a member's traces for contradictions.
+
+    In the same stride as :func:`baseline_seeds`, past its ten, so they never meet a member or a baseline.
+    """
+    return [_BASELINE_STRIDE * (seed + 1) + _CHECK_OFFSET + k for k in range(count)]

@@ -53,8 +53,40 @@ class Order(StrEnum):
         return (0.0, 1.0) if self is Order.increasing else (1.0, 0.0)
 
 
+class Contradicting(StrEnum):
+    """What learning does with traces that contradict the others: not check, warn, drop, flip or relabel them."""
+
+    off = "off"
+    warn = "warn"
+    drop = "drop"
+    flip = "flip"
+    relabel = "relabel"
+
+
 class Precision(StrEnum):
     """Floating-point precision of kinematics and stored states."""
 
     float64 = "float64"
     float32 = "float32"
+
+
+class Behaviours(StrEnum):
+    """Which rewards ``evaluate-reward`` plans the pairs under (planning costs about 2 s per reward)."""
+
+    largest = "largest"  # per method, the rewards with the most data (the paper's 10 traces / demonstrations)
+    all = "all"
+    none = "none"
+
+
+class Sampling(StrEnum):
+    """How IRL draws more than one induced trajectory per start-goal pair."""
+
+    restarts = "restarts"  # local optima from the straight line plus noisy starts (spread rad on the inner knots)
+    noise = "noise"  # the optimum plus N(0, spread^2) on every inner waypoint (the authors' gen='waypt')
+
+
+class Moves(StrEnum):
+    """How the simulated teacher steps: steepest in joint angles, or in the end effector's pose (a hand moving it)."""
+
+    joint = "joint"
+    task = "task"

@@ -106,6 +106,11 @@ def evaluate(
         ),
         right=columns,
     )
+    balanced = "; ".join(
+        f"{n} traces {_compact(g['all']['mse_balanced'])} ({g['all']['mse_balanced_zero']['mean']:.4f})"
+        for n, g in doc["groups"].items()
+    )
+    display.out.print(f"balanced MSE (mean of the MSE where the truth is > 0 and where not; predicting 0): {balanced}")
     for sentence in constant_warnings(doc):
         display.warning(sentence)
     display.out.print(f"report: {output / 'report.html'}")

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ferlctl.evaluate.metrics import best_constant, loses_to_constant, mean_se
-from ferlctl.evaluate.scoring import by_traces, constant_warnings, projection, training_traces
+from ferlctl.evaluate.scoring import by_traces, constant_warnings, contradiction_notes, projection, training_traces
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -314,6 +314,7 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
     head = ["traces", "members", "MSE", "MSE_norm"]
     head += ["MSE_norm, EE above table"] if above_distinct else []
     head += ["MSE predicting 0", "MSE predicting mean", "vs constant (mean MSE)", "members worse than constant"]
+    head += ["balanced MSE", "balanced, predicting 0", "balanced, predicting mean"]
     rows = []
     for n, members in groups.items():
         g = summary[str(n)]["all"]
@@ -325,6 +326,9 @@ def summary_table(summary: dict[str, Any], groups: dict[int, list[FeatureResult]
             _number(g["mse_mean"]["mean"]),
             _verdict(g["mse"]["mean"], g["mse_zero"]["mean"], g["mse_mean"]["mean"]),
             f'<span class="{"bad" if losers else "good"}">{losers} of {len(members)}</span>',
+            mean_se(g["mse_balanced"]),
+            _number(g["mse_balanced_zero"]["mean"]),
+            _number(g["mse_balanced_mean"]["mean"]),
         ]
         rows.append(row)
     return _table(head, rows, "numbers")
@@ -336,7 +340,7 @@ def features_table(
     """Every member: its scores and how it compares with the constant predictors."""
     head = ["feature", "seed", "traces", "subspace", "MSE", "MSE_norm"]
     head += ["MSE_norm, EE above table"] if above_distinct else []
-    head += ["vs constant"]
+    head += ["vs constant", "balanced MSE"]
     shown = {id(r) for r in medians.values()}
     rows = []
     for members in groups.values():
@@ -352,7 +356,7 @@ def features_table(
                 _number(m["mse_norm"]),
             ]
             row += [_number(result.scores["above_table"]["mse_norm"])] if above_distinct else []
-            row += [_verdict(m["mse"], m["mse_zero"], m["mse_mean"])]
+            row += [_verdict(m["mse"], m["mse_zero"], m["mse_mean"]), _number(m["mse_balanced"])]
             rows.append(row)
     return _table(head, rows, "numbers")
 
@@ -484,46 +488,14 @@ def _curve_section(page: Page) -> str:
     )
 
 
-def render(page: Page) -> str:
-    """The HTML page: a strict content security policy (no network), error and load flags on <body> for tests."""
-    report = page.report
-    gt = html.escape(report["ground_truth"])
-    clip = "clipped to [0, 1]" if report["clip"] else "not clipped"
-    t = report["testset"]
-    above = (
-        f"{t['above_table']} with the end effector above the table"
-        if page.above_distinct
-        else "all with the end effector above the table, so no separate above-table scores"
-    )
-    warnings = constant_warnings(report)
-    warning_block = (
-        '<div class="warning" id="constant-warning"><b>Loses to a constant predictor.</b><ul>'
-        + "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
-        + "</ul></div>"
-        if warnings
-        else ""
-    )
-    shown = "; ".join(
-        f"{n} traces: {_code(str(r.feature.path))} (MSE {_number(r.scores['all']['mse'])}, "
-        f"median of {len(page.groups[n])})"
-        for n, r in page.medians.items()
-    )
-    if page.plane.position_axes:
-        landmarks = "Crosses: the scene objects; dashed line: the table (z = 0) where the plane shows z."
-        orientation = ""
-    else:
-        landmarks = "Arrow: the cup upright, as in the paper."
-        orientation = (
-            " This feature depends on the EE orientation, not its position, so colours mix here: the 2-D "
-            "projection above is the informative view."
-        )
-    view = json.dumps(page.view3d, separators=(",", ":")).replace("</", "<\\/")
-    script = resources.files("ferlctl.evaluate").joinpath("view3d.js").read_text()
+def page_shell(title: str, body: str, figures: int) -> str:
+    """A self-contained page around ``body``: a strict content security policy (no network), the shared
+    style, and error, blocked-resource and figure-load flags on <body> for the browser tests."""
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta http-equiv="Content-Security-Policy"
  content="default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
-<title>ferlctl report: {gt}</title>
+<title>{html.escape(title)}</title>
 <script>
 var errors = 0, blocked = 0;
 window.addEventListener("error", function () {{
@@ -552,13 +524,74 @@ img {{ max-width: 100%; }} figcaption, .note {{ font-size: 0.9rem; color: #555; 
 .controls {{ display: flex; flex-wrap: wrap; gap: 1rem; align-items: center; margin: 0.5rem 0; font-size: 0.9rem; }}
 .bar {{ display: inline-block; width: 220px; height: 14px; vertical-align: middle; border: 1px solid #999; }}
 </style></head>
-<body data-figures-expected="{sum(1 for _ in page.figures)}">
-<h1>Learned features vs ground truth <code>{gt}</code></h1>
+<body data-figures-expected="{figures}">
+{body}
+<script>
+window.addEventListener("load", function () {{
+  document.body.setAttribute("data-errors", String(errors));
+  document.body.setAttribute("data-blocked", String(blocked));
+  var images = Array.prototype.slice.call(document.images);
+  var ok = images.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
+  document.body.setAttribute("data-figures-loaded", String(ok));
+}});
+</script>
+</body></html>
+"""
+
+
+def render(page: Page) -> str:
+    """The HTML page: a strict content security policy (no network), error and load flags on <body> for tests."""
+    report = page.report
+    gt = html.escape(report["ground_truth"])
+    clip = "clipped to [0, 1]" if report["clip"] else "not clipped"
+    t = report["testset"]
+    above = (
+        f"{t['above_table']} with the end effector above the table"
+        if page.above_distinct
+        else "all with the end effector above the table, so no separate above-table scores"
+    )
+    warnings = constant_warnings(report)
+    warning_block = (
+        '<div class="warning" id="constant-warning"><b>Loses to a constant predictor.</b><ul>'
+        + "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
+        + "</ul></div>"
+        if warnings
+        else ""
+    )
+    notes = contradiction_notes(report)
+    notes_block = (
+        '<div class="note" id="contradictions"><b>Imperfect traces.</b> Each member\'s traces were checked against '
+        "each other by networks trained without them (k-fold): a trace whose start scores above the others' ends, "
+        "whose end scores below their starts, or that runs the wrong way contradicts them.<ul>"
+        + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+        + "</ul></div>"
+        if notes
+        else ""
+    )
+    shown = "; ".join(
+        f"{n} traces: {_code(str(r.feature.path))} (MSE {_number(r.scores['all']['mse'])}, "
+        f"median of {len(page.groups[n])})"
+        for n, r in page.medians.items()
+    )
+    if page.plane.position_axes:
+        landmarks = "Crosses: the scene objects; dashed line: the table (z = 0) where the plane shows z."
+        orientation = ""
+    else:
+        landmarks = "Arrow: the cup upright, as in the paper."
+        orientation = (
+            " This feature depends on the EE orientation, not its position, so colours mix here: the 2-D "
+            "projection above is the informative view."
+        )
+    view = json.dumps(page.view3d, separators=(",", ":")).replace("</", "<\\/")
+    script = resources.files("ferlctl.evaluate").joinpath("view3d.js").read_text()
+    body = f"""<h1>Learned features vs ground truth <code>{gt}</code></h1>
 <p class="note">{len(report["features"])} feature(s) on {t["states"]} test states ({above}). Learned values {clip}.
 MSE_norm = MSE / mean MSE of 10 untrained networks normalised on the same training states (1 = random, as in the
 paper). A feature must also beat the constant predictors (always 0, always the test-set mean): MSE_norm alone
-flatters features that are mostly zero.</p>
+flatters features that are mostly zero. Balanced MSE = mean of the MSE where the ground truth is &gt; 0 and where
+it is not, so the few states where a sparse feature matters count as much as the many where it is 0.</p>
 {warning_block}
+{notes_block}
 <h2>Summary per number of traces</h2>
 {summary_table(report["groups"], page.groups, page.above_distinct)}
 
@@ -605,17 +638,8 @@ band from the lowest to the highest.</figcaption></figure>
 <script>
 {script}
 </script>
-<script>
-window.addEventListener("load", function () {{
-  document.body.setAttribute("data-errors", String(errors));
-  document.body.setAttribute("data-blocked", String(blocked));
-  var images = Array.prototype.slice.call(document.images);
-  var ok = images.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length;
-  document.body.setAttribute("data-figures-loaded", String(ok));
-}});
-</script>
-</body></html>
 """
+    return page_shell(f"ferlctl report: {gt}", body, len(page.figures))
 
 
 def build_page(results: list[FeatureResult], truth: np.ndarray, testset: States, report: dict[str, Any]) -> str:

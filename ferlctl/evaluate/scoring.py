@@ -26,6 +26,17 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 REPORT_SCHEMA = "ferlctl.report"
+#: The per-feature numbers aggregated by trace count (metrics.score_feature computes them).
+METRICS = (
+    "mse",
+    "mse_norm",
+    "mse_random",
+    "mse_zero",
+    "mse_mean",
+    "mse_balanced",
+    "mse_balanced_zero",
+    "mse_balanced_mean",
+)
 
 #: 2-D projection of the paper's figures per ground truth: EE position axes, or EE rotation-matrix entries
 PROJECTIONS = {"table": ("y", "z"), "coffee": ("r00", "r20")}
@@ -84,22 +95,18 @@ def evaluate_features(
     above = states[:, testset.layout.columns.index(f"{testset.layout.ee_frame}.z")] > 0
     results = []
     for feature in features:
-        missing = [c for c in feature.columns if c not in testset.layout.columns]
+        missing = testset.layout.missing(feature.columns)
         if missing:
             msg = f"{feature.path}: the test set lacks the feature's column(s) {', '.join(missing[:4])}"
             raise EvaluationError(msg)
-        idx = [testset.layout.columns.index(c) for c in feature.columns]
-        x = states[:, idx]
+        x = testset.layout.picker(feature.columns)(states)
         scores = score_feature(feature, x, truth, above, clip=clip)
         with torch.no_grad():
             values = feature.module(x.to(torch.float32)).double().numpy()
         results.append(FeatureResult(feature, scores, values))
     summary = {
         str(n): {
-            subset: {
-                metric: aggregate([r.scores[subset][metric] for r in members])
-                for metric in ("mse", "mse_norm", "mse_random", "mse_zero", "mse_mean")
-            }
+            subset: {metric: aggregate([r.scores[subset][metric] for r in members]) for metric in METRICS}
             for subset in ("all", "above_table")
         }
         for n, members in by_traces(results).items()
@@ -116,8 +123,48 @@ def feature_summary(result: FeatureResult) -> dict[str, Any]:
         "traces": result.traces,
         "subspace": "+".join(doc["subspace"]["groups"]),
         "subspace_mode": doc["subspace"]["mode"],
+        "labelled_traces": sorted(int(t) for t in doc["traces"].get("labels", {})),
+        "contradictions": _contradictions(doc),
         "metrics": result.scores,
     }
+
+
+def _contradictions(document: dict[str, Any]) -> dict[str, Any] | None:
+    """What feature.json says of the traces that contradict the others: the action and the flagged ids."""
+    found = document["traces"].get("contradictions")
+    if not found:
+        return None
+    reasons = {str(c["trace"]): c["reasons"] for c in found["checks"] if c["reasons"]}
+    return {"action": found["action"], "flagged": found["flagged"], "reasons": reasons}
+
+
+#: what learning did with flagged traces, in words
+ACTIONS = {
+    "warn": "kept as recorded",
+    "drop": "left out of training",
+    "flip": "trained reversed",
+    "relabel": "trained with estimated start/end labels",
+}
+
+
+def contradiction_notes(document: dict[str, Any]) -> list[str]:
+    """One sentence per member whose traces were checked and found to contradict each other; and the labels used."""
+    notes = []
+    for f in document["features"]:
+        found = f.get("contradictions")
+        if found and found["flagged"]:
+            why = "; ".join(f"{t} {' and '.join(r)}" for t, r in found["reasons"].items())
+            notes.append(
+                f"seed {f['seed']} ({f['traces']} traces): trace(s) {', '.join(map(str, found['flagged']))} contradict "
+                f"the others ({why}); {ACTIONS[found['action']]}."
+            )
+    labelled = [f for f in document["features"] if f.get("labelled_traces")]
+    if labelled:
+        notes.append(
+            f"{len(labelled)} of {len(document['features'])} members were trained with start/end labels (ratings) "
+            "on some or all of their traces."
+        )
+    return notes
 
 
 def constant_warnings(document: dict[str, Any]) -> list[str]:

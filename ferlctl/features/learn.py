@@ -5,7 +5,7 @@ Writing, loading and applying a feature directory is the feature store's job (``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -13,10 +13,11 @@ import torch
 
 from ferlctl.artefacts import read_json
 from ferlctl.errors import FeatureError, UsageError
+from ferlctl.features.contradictions import TraceChecks, check_traces, resolve
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.options import LearnOptions, SubspaceOrigin, TrainConfig
 from ferlctl.features.trainer import MemberData, TrainedMember, ferl_loss, train_ensemble
-from ferlctl.features.tuples import TraceSpec, TupleSet, build_tuples
+from ferlctl.features.tuples import TraceSpec, TupleSet, learning_tuples
 from ferlctl.progress import SILENT
 from ferlctl.seeding import Stream, baseline_seeds, rng
 from ferlctl.vocabulary import Order
@@ -81,11 +82,18 @@ class StatesData:
         """Training traces in the given order."""
         return [TraceSpec(self.rows[t], *self.labels.get(t, (None, None))) for t in trace_ids]
 
+    def with_labels(self, labels: dict[int, tuple[float | None, float | None]]) -> StatesData:
+        """The same states with these traces' start/end labels replaced (ratings given after recording)."""
+        unknown = sorted(set(labels) - set(self.rows))
+        if unknown:
+            msg = f"rated trace(s) {unknown} are not in the states (they hold {min(self.rows)}..{max(self.rows)})"
+            raise UsageError(msg, parameter="ratings", value=unknown)
+        return replace(self, labels={**self.labels, **labels})
+
     def columns(self, groups: list[str]) -> tuple[list[str], np.ndarray]:
         """Column names and the state matrix of a subspace."""
         names = self.layout.select(groups)
-        index = [self.layout.columns.index(c) for c in names]
-        return names, self.x[:, index]
+        return names, self.layout.picker(names).array(self.x)
 
 
 def choose_traces(data: StatesData, options: LearnOptions, seed: int) -> list[int]:
@@ -104,6 +112,13 @@ def choose_traces(data: StatesData, options: LearnOptions, seed: int) -> list[in
         draw = rng(seed, Stream.traces)
         return sorted(int(t) for t in draw.choice(available, size=options.traces, replace=False))
     return available
+
+
+def resample_traces(traces: list[int], seed: int) -> list[int]:
+    """A bootstrap resample of a member's traces (as many, drawn with replacement), so an ensemble's members
+    disagree where the traces leave the feature open."""
+    draw = rng(seed, Stream.bootstrap)
+    return sorted(int(t) for t in draw.choice(traces, size=len(traces), replace=True))
 
 
 @dataclass
@@ -130,7 +145,7 @@ class Selection:
 
 
 def _tuples(data: StatesData, traces: list[int], options: LearnOptions) -> TupleSet:
-    return build_tuples(data.specs(traces), data.order, repeat=options.repeat, weight=options.equivalence_weight)
+    return learning_tuples(data.specs(traces), data.order, options)
 
 
 def select_subspaces(
@@ -143,7 +158,8 @@ def select_subspaces(
     other half. With ``selection_folds`` 2 the halves then swap roles and the two scores are averaged,
     which halves the variance of the choice (right subspace in 37 of 40 runs on the shared data,
     against 28 of 40 with one split)."""
-    progress.start("selecting subspace", len(options.candidates))
+    candidates = data.layout.expand(options.candidates)  # relative:* -> one candidate per object
+    progress.start("selecting subspace", len(candidates))
     splits = {}
     for seed, traces in traces_by_seed.items():
         if len(traces) < 2:
@@ -158,18 +174,18 @@ def select_subspaces(
     folds = [splits] if options.selection_folds == 1 else [splits, {s: (b, a) for s, (a, b) in splits.items()}]
     scores: dict[int, dict[str, float]] = {seed: {} for seed in traces_by_seed}
     config = TrainConfig(**{**options.config.__dict__, "epochs": options.selection_epochs})
-    for candidate in options.candidates:
+    for candidate in candidates:
         name = "+".join(candidate)
         _, x = data.columns(list(candidate))
-        for fold in folds:
-            members = [
-                MemberData(seed, _tuples(data, train, options), np.concatenate([data.rows[t] for t in train]))
-                for seed, (train, _test) in fold.items()
-            ]
-            for member, (seed, (_train, test)) in zip(train_ensemble(x, members, config), fold.items(), strict=True):
-                rows = np.concatenate([data.rows[t] for t in test])
-                loss = ferl_loss(x, member.params, _tuples(data, test, options), rows)
-                scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
+        runs = [(seed, train, test) for fold in folds for seed, (train, test) in fold.items()]  # one ensemble
+        members = [
+            MemberData(seed, _tuples(data, train, options), np.concatenate([data.rows[t] for t in train]))
+            for seed, train, _test in runs
+        ]
+        for member, (seed, _train, test) in zip(train_ensemble(x, members, config), runs, strict=True):
+            rows = np.concatenate([data.rows[t] for t in test])
+            loss = ferl_loss(x, member.params, _tuples(data, test, options), rows)
+            scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
         progress.advance(1)
     return [
         Selection(seed, train, test, scores[seed], min(scores[seed], key=scores[seed].__getitem__), len(folds))
@@ -188,6 +204,8 @@ class LearnedFeature:
     tuples: TupleSet
     selection: Selection | None
     baseline: dict[str, Any] = field(default_factory=dict)
+    checks: TraceChecks | None = None
+    trained: dict[int, TraceSpec] = field(default_factory=dict)  # trace id -> what was trained on
 
 
 def learn_features(
@@ -195,7 +213,8 @@ def learn_features(
     options: LearnOptions,
     progress: Progress = SILENT,
 ) -> list[LearnedFeature]:
-    """Select traces and subspace per seed, then train every seed (grouped by subspace) as an ensemble."""
+    """Select traces and subspace per seed, check the traces against each other, then train every seed
+    (grouped by subspace) as an ensemble."""
     traces_by_seed = {seed: choose_traces(data, options, seed) for seed in options.seeds}
     selections: dict[int, Selection] = {}
     if options.subspace is None:
@@ -204,14 +223,17 @@ def learn_features(
     else:
         data.layout.select(options.subspace)  # unknown groups fail here, before any training
         groups_by_seed = {seed: list(options.subspace) for seed in options.seeds}
+    if options.bootstrap:  # after selection, which splits distinct traces
+        traces_by_seed = {seed: resample_traces(traces, seed) for seed, traces in traces_by_seed.items()}
     learned: list[LearnedFeature] = []
     for groups in sorted({tuple(g) for g in groups_by_seed.values()}):
         seeds = [s for s in options.seeds if tuple(groups_by_seed[s]) == groups]
         columns, x = data.columns(list(groups))
-        tuple_sets = {s: _tuples(data, traces_by_seed[s], options) for s in seeds}
-        members = [
-            MemberData(s, tuple_sets[s], np.concatenate([data.rows[t] for t in traces_by_seed[s]])) for s in seeds
-        ]
+        given = {s: dict(zip(traces_by_seed[s], data.specs(traces_by_seed[s]), strict=True)) for s in seeds}
+        checks = check_traces(x, given, data.order, options, progress)
+        specs = {s: resolve(given[s], checks.get(s)) for s in seeds}
+        tuple_sets = {s: learning_tuples(list(specs[s].values()), data.order, options) for s in seeds}
+        members = [MemberData(s, tuple_sets[s], np.concatenate([t.rows for t in specs[s].values()])) for s in seeds]
         progress.start(f"training {'+'.join(groups)} x{len(seeds)}", options.config.epochs)
         arch = Architecture(x.shape[1], options.config.layers, options.config.units)
         trained = train_ensemble(x, members, options.config, progress)
@@ -224,6 +246,8 @@ def learn_features(
                 tuple_sets[member.seed],
                 selections.get(member.seed),
                 untrained_baseline(arch, x[source.rows], member.seed),
+                checks.get(member.seed),
+                specs[member.seed],
             )
             for member, source in zip(trained, members, strict=True)
         )
@@ -248,7 +272,7 @@ def untrained_baseline(arch: Architecture, train_x: np.ndarray, seed: int) -> di
 
 def subspace_document(selections: list[Selection], options: LearnOptions, provenance: dict[str, Any]) -> dict[str, Any]:
     """SUBSPACE.json: per seed the split, the held-out losses and the choice; overall, the majority choice."""
-    names = ["+".join(c) for c in options.candidates]
+    names = list(selections[0].scores)  # the candidates as selection expanded them, in order
     votes = {n: sum(s.chosen == n for s in selections) for n in names}
     mean_loss = {n: float(np.mean([s.scores[n] for s in selections])) for n in names}
     choice = max(names, key=lambda n: (votes[n], -mean_loss[n]))
@@ -256,8 +280,7 @@ def subspace_document(selections: list[Selection], options: LearnOptions, proven
         "schema": SUBSPACE_SCHEMA,
         "schema_version": 1,
         "candidates": [
-            {"name": n, "groups": list(c), "votes": votes[n], "mean_held_out_loss": mean_loss[n]}
-            for n, c in zip(names, options.candidates, strict=True)
+            {"name": n, "groups": n.split("+"), "votes": votes[n], "mean_held_out_loss": mean_loss[n]} for n in names
         ],
         "per_seed": [s.to_json() for s in selections],
         "choice": {"name": choice, "groups": choice.split("+")},

@@ -171,6 +171,7 @@ class Planner:
         problem: Problem | None = None,
         dtype: torch.dtype = torch.float32,
         modules: Mapping[str, torch.nn.Module] | None = None,
+        members: int | None = None,
     ) -> None:
         self.problem = problem or Problem()
         self.reward = reward
@@ -179,7 +180,8 @@ class Planner:
         self.layout = self.builder.layout
         self.dtype = dtype
         # modules: in-memory state modules by term name, e.g. an IRL network in training
-        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules)
+        # members: a grouped cost, one reward per run planned in one batch (``plan(..., groups=)``)
+        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules, members=members)
         self.term_names = [t.name for t in reward.terms]
         computed = self.cost.state_names + self.cost.path_names
         self._score_order = [computed.index(name) for name in self.term_names]
@@ -200,14 +202,21 @@ class Planner:
 
     # ---- the problem ---- #
 
-    def objective(self, knots: torch.Tensor, weights: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def objective(
+        self, knots: torch.Tensor, groups: torch.Tensor | None = None, weights: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Cost (P,) and table penalty (P,) of P knot sequences (P, K, J); differentiable in the knots.
-        ``weights`` (P, S): per-problem weights of the state terms (``cost.state_names``) instead of the reward's."""
-        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, weights)
+        ``groups`` (P,) picks each problem's member of a grouped cost (see :meth:`plan`); ``weights`` (P, S)
+        gives each problem its own weights of the state terms (``cost.state_names``) instead."""
+        cost, penalty, _, _ = self._parts(knots, self.problem.penalty, groups, weights)
         return cost, penalty
 
     def _parts(
-        self, knots: torch.Tensor, weight: float, weights: torch.Tensor | None = None
+        self,
+        knots: torch.Tensor,
+        weight: float,
+        groups: torch.Tensor | None = None,
+        weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
         p, k, j = knots.shape
@@ -218,8 +227,10 @@ class Planner:
         states = self.builder(points.reshape(-1, j), self.objects).reshape(p, len(self.mix), -1)
         if self.cost.state_names:
             feature_states = states[:, self.feature_rows].reshape(-1, states.shape[-1])
-            values = self.cost.features(feature_states).reshape(p, k - 1, self.problem.interpolation, -1)
-            weighted = values.mean(2) * (self.cost.state_weights if weights is None else weights.unsqueeze(1))
+            point_groups = None if groups is None else groups.repeat_interleave(len(self.feature_rows))
+            values = self.cost.features(feature_states, point_groups).reshape(p, k - 1, self.problem.interpolation, -1)
+            theta = weights if weights is not None else None if groups is None else self.cost.weights(groups)
+            weighted = values.mean(2) * (self.cost.state_weights if theta is None else theta.unsqueeze(1))
             learned = torch.tensor(self.cost.learned_mask)
             per_segment = weighted[..., ~learned].sum(-1) + weighted[..., learned].sum(-1).abs()
             cost = cost + (per_segment * torch.linalg.vector_norm(segment, dim=-1)).sum(1)
@@ -263,17 +274,21 @@ class Planner:
         solver: Solver | None = None,
         *,
         seed: np.ndarray | None = None,
+        groups: np.ndarray | None = None,
         weights: np.ndarray | None = None,
     ) -> PlanResult:
         """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
         knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts.
-        ``weights`` (B, S): each pair's own weights of the state terms (``cost.state_names``), e.g. a grid of
-        rewards planned in one batch."""
+        ``groups`` (B,) plans pair b under member ``groups[b]`` of a grouped cost (several runs' rewards,
+        e.g. one IRL network per seed, solved in one batch; see :class:`ferlctl.reward.terms.RewardCost`);
+        ``weights`` (B, S) gives each pair its own weights of the state terms (``cost.state_names``), e.g.
+        a grid of rewards planned in one batch."""
         solver = solver or Solver()
         start, goal = self._check(starts, "starts"), self._check(goals, "goals")
         if len(start) != len(goal):
             msg = f"starts ({len(start)}) and goals ({len(goal)}) differ in number"
             raise KinematicsError(msg)
+        group = self._groups(groups, len(start))
         own = None if weights is None else self._weights(weights, len(start))
         runs = solver.restarts + 1
         pairs, inner_count = len(start), self.problem.knots - 2
@@ -287,6 +302,7 @@ class Planner:
             initial[:, 1:] += torch.as_tensor(noise, dtype=self.dtype)
         flat_start = start.repeat_interleave(runs, 0)
         flat_goal = goal.repeat_interleave(runs, 0)
+        flat_group = None if group is None else group.repeat_interleave(runs, 0)
         flat_weights = None if own is None else own.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
         parts = [
@@ -295,6 +311,7 @@ class Planner:
                 flat_goal[i : i + solver.chunk],
                 inner[i : i + solver.chunk],
                 solver,
+                None if flat_group is None else flat_group[i : i + solver.chunk],
                 None if flat_weights is None else flat_weights[i : i + solver.chunk],
             )
             for i in range(0, len(inner), solver.chunk)
@@ -304,8 +321,8 @@ class Planner:
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
-            cost, penalty = self.objective(knots, own)
-            straight_cost, straight_penalty = self.objective(straight, own)
+            cost, penalty = self.objective(knots, group, own)
+            straight_cost, straight_penalty = self.objective(straight, group, own)
             waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
             violation = self._violation(waypoints)
         return PlanResult(
@@ -340,6 +357,19 @@ class Planner:
             raise UsageError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 
+    def _groups(self, groups: np.ndarray | None, pairs: int) -> torch.Tensor | None:
+        if groups is None:
+            return None
+        array = np.asarray(groups)
+        members = self.cost.members
+        if array.shape != (pairs,) or not np.issubdtype(array.dtype, np.integer) or members is None:
+            msg = f"groups: expected {pairs} member indices of a grouped cost, got shape {array.shape}"
+            raise UsageError(msg)
+        if len(array) and (array.min() < 0 or array.max() >= members):
+            msg = f"groups: member indices must lie in [0, {members}), got {array.min()}..{array.max()}"
+            raise UsageError(msg)
+        return torch.as_tensor(array, dtype=torch.long)
+
     def _seed(self, seed: np.ndarray, pairs: int) -> torch.Tensor:
         array = np.asarray(seed, dtype=np.float64)
         if array.shape != (pairs, self.problem.knots, self.joints) or not np.isfinite(array).all():
@@ -363,6 +393,7 @@ class Planner:
         goal: torch.Tensor,
         inner: torch.Tensor,
         solver: Solver,
+        group: torch.Tensor | None = None,
         weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         weight = self.problem.penalty
@@ -374,8 +405,10 @@ class Planner:
         def fun(x: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
             x = x.detach().to(self.dtype).requires_grad_(True)
             with torch.enable_grad():
+                knots = self.knots_of(start[rows], goal[rows], x)
+                mine = None if group is None else group[rows]
                 own = None if weights is None else weights[rows]
-                cost, penalty, points, below = self._parts(self.knots_of(start[rows], goal[rows], x), weight, own)
+                cost, penalty, points, below = self._parts(knots, weight, mine, own)
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
                 known = efficiency.repeat(len(rows), 1, 1)

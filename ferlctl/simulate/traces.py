@@ -1,16 +1,19 @@
 """A simulated teacher: feature traces as the paper's protocol asks a person to give them.
 
 Appendix "Protocols for Feature Trace Collection": start in diverse states where the feature is
-high and move the arm until it is near 0. Here the arm follows the ground truth's gradient through
-the differentiable kinematics in joint space, with human-like noise and occasional small steps
-the wrong way, all traces at once. Deterministic for a seed. The traces are written as real
+high and move the arm until it is near 0. Here the arm follows the ground truth's steepest descent
+through the differentiable kinematics, with human-like noise and occasional small steps the wrong
+way, all traces at once. Steepest in joint angles (``Moves.joint``, the default) swings the base
+joint, so every laptop trace leaves the laptop sideways and a feature learned from them is a ridge,
+not a bump; ``Moves.task`` steps steepest in the end effector's pose (position and orientation), as
+a hand guiding the arm moves it, and leaves in many directions. Deterministic for a seed. The traces are written as real
 recordings (ROS1 bag, rosbag2 or MCAP of JointState with annotations) so they take the same path
 through ``ferlctl ingest`` as a lab's recordings.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,17 +24,20 @@ from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.seeding import rng as seeded_rng
-from ferlctl.vocabulary import Format, Order
+from ferlctl.vocabulary import Format, Moves, Order
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
 
+    from ferlctl.features.suggest import Starts
+    from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects, Scene
 
 
 @dataclass(frozen=True)
 class TeacherStyle:
-    """How the simulated person moves (joint-space step sizes in rad, probabilities per step)."""
+    """How the simulated person moves (joint-space sizes in rad, task-space in m, probabilities per step)."""
 
     step: float = 0.05
     noise: float = 0.008
@@ -40,6 +46,35 @@ class TeacherStyle:
     max_steps: int = 100
     candidates: int = 8192
     start_above: float = 0.92
+    moves: Moves = Moves.joint
+    task_step: float = 0.035  # metres of end-effector pose per sample (task moves); about step's reach
+    rotation_scale: float = 0.1  # metres that one unit of rotation-matrix change counts as in the pose
+
+    min_steps: int = 0  # steps taken even where the feature is already low (a start the person was asked for)
+
+
+def _descent(model: RobotModel, q: torch.Tensor, grad: torch.Tensor, style: TeacherStyle) -> torch.Tensor:
+    """The descent direction per unit of ``style.step`` (so step * direction is one sample's move)."""
+    if style.moves is Moves.joint:
+        steepest: torch.Tensor = -grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-9)
+        return steepest
+
+    def pose(angles: torch.Tensor) -> torch.Tensor:
+        rotation, position = model.frames(angles, [model.ee_frame])
+        return torch.cat([position[:, 0], style.rotation_scale * rotation[:, 0].reshape(len(angles), 9)], 1)
+
+    joints, h = q.shape[1], 1e-6
+    eye = torch.eye(joints, dtype=q.dtype)
+    shifted = torch.cat([q[:, None, :] + h * eye, q[:, None, :] - h * eye], 1).reshape(-1, joints)
+    ahead, behind = pose(shifted).reshape(len(q), 2, joints, -1).unbind(1)
+    jacobian = ((ahead - behind) / (2 * h)).transpose(1, 2)  # (B, 12, J): d pose / d q by central differences
+    metric = jacobian.transpose(1, 2) @ jacobian + 1e-4 * eye
+    direction = -torch.linalg.solve(metric, grad.unsqueeze(2)).squeeze(2)
+    reach = (jacobian @ direction.unsqueeze(2)).squeeze(2).norm(dim=1, keepdim=True)
+    direction = direction * (style.task_step / style.step) / reach.clamp(min=1e-9)
+    # near a singularity a small pose step needs large joint steps: at most 4 joint-space steps' worth
+    capped: torch.Tensor = direction / (direction.norm(dim=1, keepdim=True) / 4.0).clamp(min=1.0)
+    return capped
 
 
 def _ee_columns(builder: RawStateBuilder) -> list[int]:
@@ -60,52 +95,138 @@ def _diverse(points: np.ndarray, pool: np.ndarray, count: int, rng: np.random.Ge
     return result
 
 
+def _climb(
+    feature: Callable[[torch.Tensor, StateLayout], torch.Tensor],
+    builder: RawStateBuilder,
+    q: torch.Tensor,
+    objects: torch.Tensor | None,
+    target: torch.Tensor,
+    style: TeacherStyle,
+) -> torch.Tensor:
+    """Starts raised to ``target`` by noise-free ascent of the ground truth (not recorded): where a person
+    puts the arm before teaching, e.g. right above the laptop wherever it stands."""
+    for _ in range(style.max_steps):
+        q.requires_grad_(True)
+        value = feature(builder(q, objects), builder.layout)
+        (grad,) = torch.autograd.grad(value.sum(), q)
+        low = (value < target).detach()
+        if not bool(low.any()):
+            break
+        with torch.no_grad():
+            step = 0.2 * style.step * grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-9)
+            q = (q + step * low.unsqueeze(1)).detach()
+    return q.detach()
+
+
+def _survey(
+    builder: RawStateBuilder, obj: torch.Tensor, gt: str, style: TeacherStyle, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The teacher's look around: uniform configurations, their raw states and ground-truth values."""
+    with torch.no_grad():
+        candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(builder.layout.joints))))
+        states = builder(candidates, obj if len(obj) else None)
+        values = resolve(gt)(states, builder.layout)
+    if float(values.max()) <= 0:
+        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
+        raise UsageError(msg)
+    return candidates, states, values
+
+
+def _check_starts(starts: np.ndarray, joints: int) -> None:
+    if starts.ndim != 2 or starts.shape[1] != joints or not np.isfinite(starts).all():
+        msg = f"starts: need finite configurations of {joints} joint angles, got an array of shape {starts.shape}"
+        raise UsageError(msg)
+
+
+def rate_traces(
+    model: RobotModel, objects: Objects, gt: str, traces: list[np.ndarray], *, seed: int, style: TeacherStyle
+) -> list[tuple[float, float]]:
+    """The teacher's (start, end) ratings of its traces on the paper's 0-10 scale, as labels in [0, 1]: the
+    ground truth relative to the highest value it saw in its look around (the same draw as its traces')."""
+    builder = RawStateBuilder(model, list(objects))
+    obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
+    _, _, values = _survey(builder, obj, gt, style, seeded_rng(seed))
+    ends = torch.as_tensor(np.array([[t[0], t[-1]] for t in traces]).reshape(-1, len(model.joint_names)))
+    with torch.no_grad():
+        rated = resolve(gt)(builder(ends, obj if len(objects) else None), builder.layout) / values.max()
+    tenths = np.round(10 * rated.clamp(0.0, 1.0).numpy()).reshape(-1, 2) / 10
+    return [(float(a), float(b)) for a, b in tenths]
+
+
 def simulate_traces(
     model: RobotModel,
-    objects: Objects,
+    objects: Objects | list[Objects],
     gt: str,
     count: int,
     *,
     seed: int,
     style: TeacherStyle | None = None,
+    starts: np.ndarray | None = None,
 ) -> list[np.ndarray]:
-    """``count`` joint-space traces from high to low ground-truth value (high first)."""
+    """``count`` joint-space traces from high to low ground-truth value (high first), from the teacher's own
+    diverse starts or, given ``starts`` (count, J), from those configurations.
+
+    ``objects`` is one scene for every trace, or one per trace (objects moved between traces): the
+    starts are then chosen per placement, among the same sampled configurations.
+    """
     style = style or TeacherStyle()
+    if starts is not None:
+        count = len(starts)
+        _check_starts(starts, len(model.joint_names))
     if count < 1:
         raise UsageError("simulate at least one trace", parameter="count", value=count)
+    per_trace = objects if isinstance(objects, list) else [objects] * count
+    if len(per_trace) != count:
+        msg = f"give one placement of the objects per trace ({len(per_trace)} for {count} traces)"
+        raise UsageError(msg, parameter="objects", value=len(per_trace))
     feature = resolve(gt)
-    builder = RawStateBuilder(model, list(objects))
-    obj = torch.tensor([objects[n] for n in objects], dtype=torch.float64).reshape(len(objects), 3)
+    names = list(per_trace[0])
+    builder = RawStateBuilder(model, names)
+    placed = np.array([[o[n] for n in names] for o in per_trace], dtype=np.float64).reshape(count, len(names), 3)
+    obj = torch.as_tensor(placed) if names else None
     ee_z = builder.layout.columns.index(f"{model.ee_frame}.z")
     rng = seeded_rng(seed)
     with torch.no_grad():
         candidates = torch.as_tensor(rng.uniform(0.0, 2 * np.pi, (style.candidates, len(model.joint_names))))
-        states = builder(candidates, obj if len(objects) else None)
-        values = feature(states, builder.layout)
-    peak = float(values.max())
-    if peak <= 0:
-        msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
-        raise UsageError(msg)
-    usable = (values >= style.start_above * peak) & (states[:, ee_z] > 0.05)
-    pool = torch.nonzero(usable).flatten().numpy()
-    if len(pool) < count:
-        pool = torch.argsort(values, descending=True)[: max(count, 1)].numpy()
-    q = candidates[_diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, count, rng)].clone()
+    q = torch.empty(count, len(model.joint_names), dtype=torch.float64)
+    peak = torch.empty(count, dtype=torch.float64)
+    configs, which = np.unique(placed.reshape(count, -1), axis=0, return_inverse=True)
+    for c, config in enumerate(configs):  # one scene: one placement of the objects, all traces together
+        members = np.flatnonzero(which.reshape(-1) == c)
+        with torch.no_grad():
+            states = builder(candidates, torch.as_tensor(config).reshape(-1, 3) if names else None)
+            values = feature(states, builder.layout)
+        top = float(values.max())
+        if top <= 0:
+            msg = f"ground truth {gt} is 0 on every sampled state; check the scene's objects"
+            raise UsageError(msg)
+        peak[members] = top
+        usable = (values >= style.start_above * top) & (states[:, ee_z] > 0.05)
+        pool = torch.nonzero(usable).flatten().numpy()
+        if len(pool) < len(members):
+            pool = torch.argsort(values, descending=True)[: len(members)].numpy()
+        if starts is None:
+            chosen = _diverse(states[pool][:, _ee_columns(builder)].numpy(), pool, len(members), rng)
+            q[members] = candidates[chosen]
+    if starts is not None:
+        q = torch.as_tensor(starts, dtype=torch.float64).clone()
+    elif len(configs) > 1:  # moved objects: few sampled configurations may be near a placement's peak
+        peak[:] = peak.max()
+        q = _climb(feature, builder, q, obj, style.start_above * peak, style)
     paths = [[q[i].numpy().copy()] for i in range(count)]
     active = np.ones(count, bool)
-    for _ in range(style.max_steps):
+    for walked in range(style.max_steps):
         q.requires_grad_(True)
-        value = feature(builder(q, obj if len(objects) else None), builder.layout)
+        value = feature(builder(q, obj), builder.layout)
         (grad,) = torch.autograd.grad(value.sum(), q)
         with torch.no_grad():
-            norm = grad.norm(dim=1, keepdim=True)
-            flat = norm[:, 0] < 1e-9
-            direction = -grad / norm.clamp(min=1e-9)
+            flat = grad.norm(dim=1) < 1e-9
+            direction = _descent(model, q.detach(), grad, style)
             wrong_way = torch.as_tensor(rng.random(count) < style.violation).unsqueeze(1)
             size = torch.where(wrong_way, -0.3 * style.step, style.step)
             step = size * direction + torch.as_tensor(rng.normal(0.0, style.noise, q.shape))
             q = (q + step).detach()
-            done = (value / peak < style.stop_below) | flat
+            done = ((value / peak < style.stop_below) | flat) & (walked >= style.min_steps)
         for i in np.flatnonzero(active):
             if done[i]:
                 active[i] = False
@@ -124,6 +245,7 @@ class SimulatedRecording:
     traces: list[np.ndarray]
     order: Order
     fmt: Format
+    objects: list[Objects]  # where the scene's objects were in each trace (as the annotations say)
 
 
 def simulate_recording(
@@ -136,27 +258,42 @@ def simulate_recording(
     seed: int,
     fmt: Format = Format.mcap,
     order: Order = Order.decreasing,
+    style: TeacherStyle | None = None,
+    starts: Starts | None = None,
 ) -> SimulatedRecording:
-    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations."""
+    """Simulate feature traces and write them, in the taught ``order``, as a recording with annotations.
+
+    From given ``starts`` the person cannot begin where the feature is highest, so, as the paper allows for
+    such traces, it rates every trace's start and end (0-10, written as labels in [0, 1]).
+    """
     from ferlctl import __version__
     from ferlctl.artefacts import sha256_path, staged_path
     from ferlctl.recordings.writers import Session, write_recording
 
-    objects = scene.objects if scene else {}
-    traces = simulate_traces(model, objects, gt, count, seed=seed)  # high -> low
+    style = style or TeacherStyle()
+    if starts is not None:  # an asked-for start: a few steps even where the feature is already low
+        count = len(starts.q)
+        style = replace(style, min_steps=max(style.min_steps, 2))
+    placed = scene.trace_objects(count, seed) if scene else [{}] * count  # the scene's per_trace moves objects
+    q = starts.q if starts is not None else None
+    traces = simulate_traces(model, placed, gt, count, seed=seed, style=style, starts=q)  # high -> low
+    labels = rate_traces(model, placed[0], gt, traces, seed=seed, style=style) if starts is not None else []
     if order is Order.increasing:
         traces = [t[::-1] for t in traces]
+        labels = [(end, start) for start, end in labels]
     record = {
         "stage": "simulate traces",
         "ferlctl_version": __version__,
         "ground_truth": gt,
         "seed": str(seed),
-        "traces": str(count),
+        "traces": str(len(traces)),
         "order": str(order),
+        "moves": str(style.moves),
         "robot": model.source,
         "urdf_sha256": model.urdf_sha256,
         "scene": scene.source or "" if scene else "",
         "scene_sha256": sha256_path(Path(scene.source)) if scene and scene.source else "",
+        **({"starts": str(starts.path), "starts_sha256": sha256_path(starts.path)} if starts else {}),
     }
     session = Session(
         traces,
@@ -164,8 +301,10 @@ def simulate_recording(
         hold=5,
         order=str(order),
         provenance=record,
-        objects=[{k: list(v) for k, v in objects.items()}] * len(traces),
+        objects=[{k: list(v) for k, v in objects.items()} for objects in placed],
+        start_labels=[start for start, _ in labels],
+        end_labels=[end for _, end in labels],
     )
     with staged_path(output) as target:
         write_recording(target, session, fmt)
-    return SimulatedRecording(output, traces, order, fmt)
+    return SimulatedRecording(output, traces, order, fmt, placed)
