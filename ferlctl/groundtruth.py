@@ -110,6 +110,17 @@ SUBSPACE_OF = {
     "proxemics": "positions",
     "between_objects": "positions",
 }
+_POSITION_GROUPS = ("positions", "ee_position")
+_POSITION_PREFIXES = ("relative:", "ee_relative:")
+
+
+def in_subspace(chosen: str, truth: str) -> bool:
+    """Whether a chosen candidate (groups joined by +) is of the ground truth's subspace: for ``positions``,
+    every group holds positions (``positions``, ``ee_position``, ``relative:<o>``, ``ee_relative:<o>``)."""
+    if truth != "positions":
+        return chosen == truth
+    groups = chosen.split("+")
+    return all(g in _POSITION_GROUPS or g.startswith(_POSITION_PREFIXES) for g in groups)
 
 
 def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:

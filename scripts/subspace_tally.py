@@ -1,8 +1,9 @@
 """How often automatic subspace selection chose the ground truth's subspace.
 
 Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``) and compares
-with ``ferlctl.groundtruth.SUBSPACE_OF``. Runs that reused a SUBSPACE.json (``--subspace-from``,
-the one-trace runs) or fixed the subspace are counted apart, not as selections.
+with ``ferlctl.groundtruth.SUBSPACE_OF`` (``in_subspace``: for a positions feature any group of
+positions counts, e.g. ``ee_position`` or ``ee_relative:laptop``). Runs that reused a SUBSPACE.json
+(``--subspace-from``, the one-trace runs) or fixed the subspace are counted apart, not as selections.
 
     python scripts/subspace_tally.py --study laptop --gt laptop -o tally.json runs/laptop/traces-*/seed-*/feature.json
 """
@@ -25,6 +26,12 @@ def truth_of(gt: str) -> str | None:
     return SUBSPACE_OF.get(gt)
 
 
+def matches(chosen: str | None, truth: str | None) -> bool:
+    from ferlctl.groundtruth import in_subspace
+
+    return chosen is not None and truth is not None and in_subspace(chosen, truth)
+
+
 def tally(study: str, gt: str, files: list[str]) -> dict:
     truth = truth_of(gt)
     per_n: dict[int, dict] = defaultdict(lambda: {"selected": 0, "correct": 0, "reused": 0, "fixed": 0, "chosen": {}})
@@ -41,7 +48,7 @@ def tally(study: str, gt: str, files: list[str]) -> dict:
             row["reused"] += 1
         elif sub.get("selection") and sub.get("mode") == "auto":
             row["selected"] += 1
-            row["correct"] += int(sub["selection"].get("chosen") == truth)
+            row["correct"] += int(matches(sub["selection"].get("chosen"), truth))
         else:
             row["fixed"] += 1
     total_sel = sum(r["selected"] for r in per_n.values())

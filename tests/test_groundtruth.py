@@ -41,3 +41,14 @@ def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pyte
     assert torch.allclose(values, torch.ones(3, dtype=torch.float64))
     with pytest.raises(UsageError, match="cannot import"):
         resolve("lab_features:nope")
+
+
+def test_any_group_of_positions_is_a_positions_feature_s_subspace() -> None:
+    from ferlctl.groundtruth import in_subspace
+
+    assert in_subspace("ee_position", "positions")
+    assert in_subspace("ee_relative:laptop+relative:human", "positions")
+    assert not in_subspace("ee_rotation", "positions")
+    assert not in_subspace("positions+ee_rotation", "positions")
+    assert in_subspace("ee_rotation", "ee_rotation")
+    assert not in_subspace("ee_position", "ee_rotation")

@@ -142,7 +142,7 @@ def select_subspaces(
     other half. With ``selection_folds`` 2 the halves then swap roles and the two scores are averaged,
     which halves the variance of the choice (right subspace in 37 of 40 runs on the shared data,
     against 28 of 40 with one split)."""
-    candidates = data.layout.expand(options.candidates)  # relative:* -> one candidate per object
+    candidates = data.layout.expand(options.candidates, data.layout.moving(data.x))  # one per object that moves
     progress.start("selecting subspace", len(candidates))
     splits = {}
     for seed, traces in traces_by_seed.items():

@@ -14,8 +14,14 @@ from ferlctl.errors import UsageError
 if TYPE_CHECKING:
     from pathlib import Path
 
-#: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation.
-DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (("positions",), ("ee_rotation",))
+#: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation, the EE's
+#: position alone, and the EE relative to each object that moves between traces (README "learn-feature").
+DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (
+    ("positions",),
+    ("ee_rotation",),
+    ("ee_position",),
+    ("ee_relative:*",),
+)
 
 
 @dataclass(frozen=True)

@@ -95,17 +95,31 @@ class StateLayout:
         chosen = {c for g in groups for c in known[g]}
         return [c for c in [*self.columns, *self.derived] if c in chosen]
 
-    def expand(self, candidates: Sequence[Sequence[str]]) -> list[tuple[str, ...]]:
-        """Candidate subspaces with ``<kind>:*`` made one candidate per object (none without objects)."""
+    def moving(self, states: np.ndarray) -> list[str]:
+        """The objects whose position differs between the given raw states (N, D)."""
+        index = {c: i for i, c in enumerate(self.columns)}
+        return [
+            o for o in self.objects if len(states) and np.ptp(states[:, [index[f"{o}.{a}"] for a in _AXES]], 0).any()
+        ]
+
+    def expand(
+        self, candidates: Sequence[Sequence[str]], objects: Sequence[str] | None = None
+    ) -> list[tuple[str, ...]]:
+        """Candidate subspaces with ``<kind>:*`` made one candidate per object (of ``objects``; default all).
+
+        Selection passes the objects that move: relative to a fixed object is the absolute group
+        shifted, already a candidate (``positions``, ``ee_position``) and named for what it is.
+        """
         wildcards = {f"{kind}:{EACH_OBJECT}": kind for kind in (RELATIVE, EE_RELATIVE)}
+        names = self.objects if objects is None else tuple(objects)
         expanded: list[tuple[str, ...]] = []
         for candidate in candidates:
             if not any(g in wildcards for g in candidate):
                 expanded.append(tuple(candidate))
                 continue
-            expanded += [tuple(f"{wildcards[g]}:{o}" if g in wildcards else g for g in candidate) for o in self.objects]
+            expanded += [tuple(f"{wildcards[g]}:{o}" if g in wildcards else g for g in candidate) for o in names]
         if not expanded:
-            msg = f"no candidate subspace applies: {', '.join(wildcards)} need scene objects, and the states have none"
+            msg = f"no candidate subspace applies: {', '.join(wildcards)} stand for objects that move, and none does"
             raise FeatureError(msg)
         return list(dict.fromkeys(expanded))
 
