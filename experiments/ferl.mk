@@ -5,6 +5,7 @@
 #   <study>/simulated.mcap       simulated recording (studies without a recording)
 #   <study>/traces.parquet       ferlctl ingest          <- recording files, scene, ingest.params
 #   <study>/states.parquet       ferlctl states
+#   <study>/ratings.csv          ferlctl rate            (studies with <study>.rate: simulated 0-10 ratings)
 #   <study>/testset.parquet      ferlctl testset         <- scene, testset.params
 #   <study>/subspace.json        ferlctl select-subspace (all traces; used by the 1-trace runs)
 #   <study>/traces-N/seed-S/     ferlctl learn-feature   <- states, learn.params (N, S in the path)
@@ -18,7 +19,9 @@
 #
 # A study is a name in STUDIES with variables <study>.gt, <study>.recording (empty: simulated),
 # <study>.scene and optionally <study>.ingest (extra ingest options, e.g. --topic, --segments),
-# <study>.simulate (simulate options), <study>.traces, <study>.seeds, <study>.note.
+# <study>.simulate (simulate options), <study>.traces, <study>.seeds, <study>.note, and for start/end
+# ratings either <study>.ratings (a ratings CSV of the lab's) or <study>.rate = yes (the simulated rater:
+# ferlctl rate --gt <gt>), both passed to learn-feature and select-subspace as --ratings.
 # CONFIG=lab.mk is included after the defaults and may redefine all of them (see README.md).
 
 FERLCTL ?= .venv/bin/ferlctl
@@ -77,18 +80,20 @@ gt_of = $(or $($1.gt),$1)
 recording_of = $(or $($1.recording),$(RUNS)/$1/simulated.mcap)
 traces_of = $(or $($1.traces),$(TRACES))
 seeds_of = $(call expand_seeds,$(or $($1.seeds),$(SEEDS)))
+ratings_of = $(or $($1.ratings),$(if $($1.rate),$(RUNS)/$1/ratings.csv))
+ratings_arg = $(if $(call ratings_of,$1),--ratings $(call ratings_of,$1))
 features_of = $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(RUNS)/$1/traces-$n/seed-$s/feature.json))
 feature_targets := $(foreach st,$(STUDIES),$(call features_of,$(st)))
 report_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/report/report.json)
-prepare_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/states.parquet $(RUNS)/$(st)/testset.parquet \
+prepare_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/states.parquet $(RUNS)/$(st)/testset.parquet $(call ratings_of,$(st)) \
   $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$(call traces_of,$(st)))),$(RUNS)/$(st)/subspace.json))
 
 # ---- per study rules ------------------------------------------------------------------------
 # $1 study, $2 N, $3 seed
 define feature_rule
-$(RUNS)/$1/traces-$2/seed-$3/feature.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params \
+$(RUNS)/$1/traces-$2/seed-$3/feature.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params $(call ratings_of,$1) \
   $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$2)),$(RUNS)/$1/subspace.json)
-	$$(LAUNCH) $$(FERLCTL) learn-feature $(RUNS)/$1/states.parquet --traces $2 --seeds $3 \
+	$$(LAUNCH) $$(FERLCTL) learn-feature $(RUNS)/$1/states.parquet --traces $2 --seeds $3 $(call ratings_arg,$1) \
 	  $(if $(filter auto,$(SUBSPACE)),$(if $(filter 1,$2),--subspace-from $(RUNS)/$1/subspace.json,--subspace auto),--subspace $(SUBSPACE)) \
 	  --epochs $(EPOCHS) $(LEARN_ARGS) $$(threads_arg) -o $$(@D)
 endef
@@ -96,9 +101,10 @@ endef
 define study_rules
 $(if $($1.recording),,$(call stamp,$(RUNS)/$1/simulate.params,gt=$(call gt_of,$1) scene=$($1.scene) args=$(or $($1.simulate),-n 20 --seed 0)))
 $(call stamp,$(RUNS)/$1/ingest.params,recording=$(call recording_of,$1) scene=$($1.scene) args=$($1.ingest))
+$(if $($1.rate),$(call stamp,$(RUNS)/$1/rate.params,gt=$(call gt_of,$1)))
 $(call stamp,$(RUNS)/$1/testset.params,scene=$($1.scene) n=$(TESTSET_N) seed=$(TESTSET_SEED))
-$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) args=$(LEARN_ARGS))
-$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(SUBSPACE) args=$(LEARN_ARGS))
+$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) args=$(LEARN_ARGS) ratings=$(call ratings_of,$1))
+$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(SUBSPACE) args=$(LEARN_ARGS) ratings=$(call ratings_of,$1))
 $(call stamp,$(RUNS)/$1/report.params,gt=$(call gt_of,$1) traces=$(call traces_of,$1) seeds=$(call seeds_of,$1) args=$(EVALUATE_ARGS))
 
 $(RUNS)/$1/simulated.mcap: $($1.scene) $(RUNS)/$1/simulate.params
@@ -111,12 +117,15 @@ $(RUNS)/$1/traces.parquet: $(call recording_files,$(call recording_of,$1)) $($1.
 $(RUNS)/$1/states.parquet: $(RUNS)/$1/traces.parquet
 	$$(LAUNCH) $$(FERLCTL) states $$< -o $$@
 
+$(RUNS)/$1/ratings.csv: $(RUNS)/$1/states.parquet $(RUNS)/$1/rate.params
+	$$(LAUNCH) $$(FERLCTL) rate $$< --gt $(call gt_of,$1) -o $$@
+
 $(RUNS)/$1/testset.parquet: $($1.scene) $(RUNS)/$1/testset.params
 	$$(LAUNCH) $$(FERLCTL) testset $(if $($1.scene),--scene $($1.scene)) -n $(TESTSET_N) --seed $(TESTSET_SEED) -o $$@
 
 # one trace cannot be split for held-out selection: select once on all traces, reuse it
-$(RUNS)/$1/subspace.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/select.params
-	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $$(threads_arg) -o $$@
+$(RUNS)/$1/subspace.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/select.params $(call ratings_of,$1)
+	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $(call ratings_arg,$1) $$(threads_arg) -o $$@
 
 $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(eval $(call feature_rule,$1,$n,$s))))
 

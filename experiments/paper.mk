@@ -13,7 +13,7 @@ DATA ?= ../shared/data/ferl
 SCENES ?= $(_paper_dir)../examples/scenes
 
 # the shared real traces (rosbag2 recordings of the published FERL traces)
-STUDIES ?= laptop coffee proxemics between_objects table
+STUDIES ?= laptop coffee proxemics between_objects between_objects_rated table
 laptop.recording ?= $(DATA)/ros2/laptop
 laptop.scene ?= $(SCENES)/laptop.yaml
 coffee.recording ?= $(DATA)/ros2/coffee
@@ -22,7 +22,13 @@ proxemics.recording ?= $(DATA)/ros2/proxemics
 proxemics.scene ?= $(SCENES)/laptop.yaml
 between_objects.recording ?= $(DATA)/ros2/betweenobjects
 between_objects.scene ?= $(SCENES)/between_objects.yaml
-between_objects.note ?= without start/end labels: the shared recordings have none, and ferlctl has no rating option (labels would come in through ingest --segments CSV start_label,end_label)
+between_objects.note ?= without start/end labels: the shared recordings have none (between_objects_rated is the same traces rated)
+# the same traces with start/end ratings on the paper's 0-10 scale from a simulated rater (ferlctl rate)
+between_objects_rated.gt ?= between_objects
+between_objects_rated.recording ?= $(DATA)/ros2/betweenobjects
+between_objects_rated.scene ?= $(SCENES)/between_objects.yaml
+between_objects_rated.rate ?= yes
+between_objects_rated.note ?= with start/end ratings (0-10) of every trace from a simulated rater: the ground truth at its first and last state, rounded (ferlctl rate)
 # the simulated teacher of the table feature: 20 traces, seed 0
 table.recording ?=
 table.scene ?= $(SCENES)/laptop.yaml

@@ -44,11 +44,22 @@ SelectionFoldsOption = Annotated[
 _CANDIDATES = ",".join("+".join(c) for c in DEFAULT_CANDIDATES)
 
 
-def _states_data(path: Path) -> StatesData:
+RatingsOption = Annotated[
+    Path | None,
+    typer.Option(
+        metavar="FILE", help="Start/end ratings (0-10) per trace: trace,start_rating,end_rating (`ferlctl rate`)."
+    ),
+]
+
+
+def _states_data(path: Path, ratings: Path | None) -> StatesData:
+    """The states as learning reads them, with a ratings file's labels on the traces it rates."""
     from ferlctl.features.learn import StatesData
+    from ferlctl.features.ratings import read_ratings
     from ferlctl.kinematics.states import read_states
 
-    return StatesData.from_states(read_states(path))
+    data = StatesData.from_states(read_states(path))
+    return data if ratings is None else data.with_labels({r.trace: r.labels for r in read_ratings(ratings)})
 
 
 def learn_feature(
@@ -86,12 +97,7 @@ def learn_feature(
     ] = _LEARN.equivalence_weight,
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
-    ratings: Annotated[
-        Path | None,
-        typer.Option(
-            metavar="FILE", help="Start/end ratings (0-10) per trace: trace,start_rating,end_rating (`ferlctl rate`)."
-        ),
-    ] = None,
+    ratings: RatingsOption = None,
     contradicting: Annotated[
         Contradicting,
         typer.Option(help="Traces that contradict the others (k-fold check): off, warn, drop, flip or relabel."),
@@ -137,11 +143,7 @@ def learn_feature(
     kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
     claim(output, kind, [states, subspace_from, ratings], force=force)
     threads = set_threads(threads_for_ensemble(threads, len(options.seeds)))
-    data = _states_data(states)
-    if ratings is not None:
-        from ferlctl.features.ratings import read_ratings
-
-        data = data.with_labels({r.trace: r.labels for r in read_ratings(ratings)})
+    data = _states_data(states, ratings)
     with display.progress_bar("learning") as bar:
         learned = learn_features(data, options, bar)
     inputs = [p for p in (states, subspace_from, ratings) if p is not None]
@@ -226,6 +228,7 @@ def select_subspace(
     seeds: SeedsOption = "0",
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    ratings: RatingsOption = None,
     threads: ThreadsOption = None,
     force: ForceOption = False,
 ) -> None:
@@ -244,11 +247,12 @@ def select_subspace(
         selection_epochs=selection_epochs,
         selection_folds=selection_folds,
     )
-    claim(output, "ferlctl.subspace", [states], force=force)
+    claim(output, "ferlctl.subspace", [states, ratings], force=force)
     set_threads(threads_for_ensemble(threads, len(options.seeds)))
-    data = _states_data(states)
+    data = _states_data(states, ratings)
+    inputs = [p for p in (states, ratings) if p is not None]
     with display.progress_bar("selecting") as bar:
-        document = select_subspace_document(data, options, provenance("select-subspace", [states], recorded), bar)
+        document = select_subspace_document(data, options, provenance("select-subspace", inputs, recorded), bar)
     write_json(output, document)
     display.table(
         f"{output}: choice {document['choice']['name']}",

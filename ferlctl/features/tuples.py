@@ -7,8 +7,10 @@ augmentation, default 5x) and weighted (default 10x) as in the appendix "FERL Tr
 
 Start/end labels (the person's ratings, in [0, 1]) enter as bonuses: a labelled state's output is
 compared as phi(s) - (label - default) * range, in every tuple it takes part in (its trace's
-monotonic tuples and the cross-trace ones), as the authors' reference code does. A trace rated
-start 0.6 / end 0.6 then no longer claims that its end is above its start.
+monotonic tuples and the cross-trace ones), as the authors' reference code does. A trace rated at
+both ends also takes its direction from its ratings: monotonic with equal end values means constant,
+so a trace rated 6 -> 6 gives indistinguishable pairs (y = 0.5), and one rated 6 -> 4 in an
+increasing data set runs downhill.
 """
 
 from __future__ import annotations
@@ -58,14 +60,13 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
         msg = "no traces to learn from"
         raise FeatureError(msg)
     starts_default, ends_default = Order(order).labels  # when the teacher gave no label
-    y_mono = starts_default  # pair (s_i, s_j), i < j: is s_i the higher one?
     for label in (lab for t in traces for lab in (t.start_label, t.end_label)):
         if label is not None and not 0.0 <= label <= 1.0:
             msg = f"label {label} is outside [0, 1]"
             raise FeatureError(msg)
     start_bonus = np.array([0.0 if t.start_label is None else t.start_label - starts_default for t in traces])
     end_bonus = np.array([0.0 if t.end_label is None else t.end_label - ends_default for t in traces])
-    firsts, seconds, first_bonus, second_bonus = [], [], [], []
+    firsts, seconds, first_bonus, second_bonus, mono_y = [], [], [], [], []
     for k, trace in enumerate(traces):
         if len(trace.rows) < 2:
             msg = f"trace {k} has {len(trace.rows)} state(s); a trace needs at least two"
@@ -75,6 +76,7 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
         seconds.append(trace.rows[j])
         first_bonus.append(np.where(i == 0, start_bonus[k], 0.0))
         second_bonus.append(np.where(j == len(trace.rows) - 1, end_bonus[k], 0.0))
+        mono_y.append(np.full(len(i), _direction(trace, starts_default)))
     mono_a, mono_b = np.concatenate(firsts), np.concatenate(seconds)
     start_rows = np.array([t.rows[0] for t in traces])
     end_rows = np.array([t.rows[-1] for t in traces])
@@ -88,7 +90,7 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
     return TupleSet(
         a=np.concatenate([mono_a, eq_a]).astype(np.int64),
         b=np.concatenate([mono_b, eq_b]).astype(np.int64),
-        y=np.concatenate([np.full(n_mono, y_mono), np.full(n_eq, 0.5)]),
+        y=np.concatenate([*mono_y, np.full(n_eq, 0.5)]),
         weight=np.concatenate([np.ones(n_mono), np.full(n_eq, weight)]),
         bonus_a=np.concatenate([*first_bonus, eq_bonus_a]),
         bonus_b=np.concatenate([*second_bonus, eq_bonus_b]),
@@ -96,6 +98,15 @@ def build_tuples(traces: list[TraceSpec], order: Order, *, repeat: int = 5, weig
         equivalence=n_eq,
         labelled=labelled,
     )
+
+
+def _direction(trace: TraceSpec, unrated: float) -> float:
+    """y of the pairs (s_i, s_j), i < j, of a trace: is s_i the higher one? From its ratings when it has both."""
+    if trace.start_label is None or trace.end_label is None:
+        return unrated
+    if trace.start_label == trace.end_label:
+        return 0.5
+    return 1.0 if trace.start_label > trace.end_label else 0.0
 
 
 def learning_tuples(traces: list[TraceSpec], order: Order, options: LearnOptions) -> TupleSet:
