@@ -101,7 +101,17 @@ BUILTIN: dict[str, Callable[[torch.Tensor, StateLayout], torch.Tensor]] = {
     "proxemics": proxemics,
     "between_objects": between_objects,
 }
-#: The subspace each built-in ground truth lives in (for "how often does selection pick it").
+#: The column groups each built-in ground truth reads: a candidate subspace holding all of their columns can
+#: express it, so automatic selection "chose the ground truth's subspace" when it chose such a candidate.
+INPUTS_OF = {
+    "table": ("ee_position",),
+    "coffee": ("ee_rotation",),
+    "laptop": ("ee_position", "objects"),
+    "human": ("ee_position", "objects"),
+    "proxemics": ("ee_position", "objects"),
+    "between_objects": ("ee_position", "objects"),
+}
+#: The paper's subspace of each built-in ground truth: of its two candidates, the one that holds its inputs.
 SUBSPACE_OF = {
     "table": "positions",
     "coffee": "ee_rotation",

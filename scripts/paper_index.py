@@ -17,7 +17,7 @@ def main() -> None:
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
     runs = Path(a.runs)
-    rows, md = [], ["# FERL feature study", "", "| study | ground truth | recording | MSE_norm by N (mean ± s.e.) | selection chose truth | note |", "| --- | --- | --- | --- | --- | --- |"]
+    rows, md = [], ["# FERL feature study", "", "| study | ground truth | recording | start/end labels | MSE_norm by N (mean ± s.e.) | selection chose truth | note |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for spec in a.study:
         name, gt, recording, note = (spec.split("|", 3) + ["", "", ""])[:4]
         rep = json.loads((runs / name / "report" / "report.json").read_text())
@@ -26,27 +26,32 @@ def main() -> None:
             f"{n}: {g['all']['mse_norm']['mean']:.3f} ± {g['all']['mse_norm']['sem']:.3f} ({g['all']['mse_norm']['n']})"
             for n, g in sorted(groups.items(), key=lambda kv: int(kv[0]))
         )
+        members = rep.get("features", [])
+        rated = sum(bool(f.get("labelled_traces")) for f in members)
+        labels = "none" if not rated else f"{rated} of {len(members)} members"
         tally_file = runs / name / "subspace-tally.json"
         sel = "-"
         if tally_file.exists():
             t = json.loads(tally_file.read_text())
             if t["selected"]:
-                sel = f"{t['correct']} of {t['selected']} ({t['truth_subspace']})"
+                sel = f"{t['correct']} of {t['selected']} (holding {t['truth_subspace']})"
         rows.append(
             f"<tr><td><a href='{html.escape(name)}/report/report.html'>{html.escape(name)}</a></td>"
-            f"<td>{html.escape(gt)}</td><td>{html.escape(recording)}</td><td>{html.escape(curve)}</td>"
+            f"<td>{html.escape(gt)}</td><td>{html.escape(recording)}</td><td>{html.escape(labels)}</td>"
+            f"<td>{html.escape(curve)}</td>"
             f"<td>{html.escape(sel)}</td><td>{html.escape(note)}</td></tr>"
         )
-        md.append(f"| [{name}]({name}/report/report.html) | {gt} | {recording} | {curve} | {sel} | {note} |")
+        md.append(f"| [{name}]({name}/report/report.html) | {gt} | {recording} | {labels} | {curve} | {sel} | {note} |")
     page = (
         "<!doctype html><meta charset='utf-8'><title>FERL feature study</title>"
         "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:4px;vertical-align:top}"
         "table{border-collapse:collapse}</style><h1>FERL feature study</h1>"
         "<p>MSE_norm on the uniform test set by number of traces N (mean ± standard error over seeds, "
         "number of seeds in parentheses); read the constant-predictor columns in each report beside it. "
-        "Selection: runs with N ≥ 2 where automatic subspace selection chose the ground truth's subspace "
+        "Selection: runs with N ≥ 2 where automatic subspace selection chose a subspace holding every column "
+        "the ground truth reads "
         "(runs with one trace reuse a selection made on all traces).</p>"
-        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>MSE_norm by N</th>"
+        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>start/end labels</th><th>MSE_norm by N</th>"
         "<th>selection chose truth</th><th>note</th></tr>" + "".join(rows) + "</table>\n"
     )
     for path, text in ((a.output, page), (str(Path(a.output).with_suffix(".md")), "\n".join(md) + "\n")):

@@ -1,7 +1,8 @@
 """How often automatic subspace selection chose the ground truth's subspace.
 
-Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``) and compares
-with ``ferlctl.groundtruth.SUBSPACE_OF``. Runs that reused a SUBSPACE.json (``--subspace-from``,
+Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``): a choice is right
+when its columns hold every column the ground truth reads (``ferlctl.groundtruth.INPUTS_OF``), so the
+paper's 27-D positions and the 9-D EE + object positions both count for the position features. Runs that reused a SUBSPACE.json (``--subspace-from``,
 the one-trace runs) or fixed the subspace are counted apart, not as selections.
 
     python scripts/subspace_tally.py --study laptop --gt laptop -o tally.json runs/laptop/traces-*/seed-*/feature.json
@@ -17,16 +18,24 @@ from collections import defaultdict
 from pathlib import Path
 
 
-def truth_of(gt: str) -> str | None:
+def inputs_of(gt: str) -> tuple[str, ...] | None:
     try:
-        from ferlctl.groundtruth import SUBSPACE_OF
+        from ferlctl.groundtruth import INPUTS_OF
     except ImportError:  # pragma: no cover - run with ferlctl's python
         sys.exit("subspace_tally: ferlctl is not importable (run it with ferlctl's python)")
-    return SUBSPACE_OF.get(gt)
+    return INPUTS_OF.get(gt)
+
+
+def holds(document: dict, chosen: str, needed: tuple[str, ...] | None) -> bool:
+    """Whether the chosen candidate's columns (from the layout in feature.json) hold all the needed groups'."""
+    groups = document.get("layout", {}).get("groups", {})
+    columns = {c for g in chosen.split("+") for c in groups.get(g, [])}
+    return bool(needed) and all(set(groups.get(g, [None])) <= columns for g in needed)
 
 
 def tally(study: str, gt: str, files: list[str]) -> dict:
-    truth = truth_of(gt)
+    needed = inputs_of(gt)
+    truth = "+".join(needed) if needed else None
     per_n: dict[int, dict] = defaultdict(lambda: {"selected": 0, "correct": 0, "reused": 0, "fixed": 0, "chosen": {}})
     for name in files:
         d = json.loads(Path(name).read_text())
@@ -41,7 +50,7 @@ def tally(study: str, gt: str, files: list[str]) -> dict:
             row["reused"] += 1
         elif sub.get("selection") and sub.get("mode") == "auto":
             row["selected"] += 1
-            row["correct"] += int(sub["selection"].get("chosen") == truth)
+            row["correct"] += int(holds(d, sub["selection"].get("chosen", ""), needed))
         else:
             row["fixed"] += 1
     total_sel = sum(r["selected"] for r in per_n.values())
@@ -68,7 +77,10 @@ def main() -> None:
     tmp = a.output + ".tmp"
     Path(tmp).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     os.replace(tmp, a.output)
-    print(f"{a.study}: automatic selection chose {out['truth_subspace']} in {out['correct']} of {out['selected']} runs")
+    print(
+        f"{a.study}: automatic selection chose a subspace holding {out['truth_subspace']} "
+        f"in {out['correct']} of {out['selected']} runs"
+    )
 
 
 if __name__ == "__main__":

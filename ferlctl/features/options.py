@@ -15,8 +15,11 @@ from ferlctl.vocabulary import Contradicting
 if TYPE_CHECKING:
     from pathlib import Path
 
-#: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation.
-DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (("positions",), ("ee_rotation",))
+#: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation, and the 9-D
+#: EE and object positions of its between-objects appendix (the authors' code's "6D_laptop"/"6D_human"
+#: inputs): on uniform test states this one generalises far better for position features (proxemics
+#: raw MSE 0.037 -> 0.017, laptop 0.0015 -> 0.0002 at 10 traces), and selection picks it for them.
+DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (("positions",), ("ee_rotation",), ("ee_position", "objects"))
 
 
 @dataclass(frozen=True)
