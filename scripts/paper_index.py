@@ -17,7 +17,11 @@ def main() -> None:
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
     runs = Path(a.runs)
-    rows, md = [], ["# FERL feature study", "", "| study | ground truth | recording | start/end labels | MSE_norm by N (mean ± s.e.) | selection chose truth | note |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    head = (
+        "| study | ground truth | recording | start/end labels | MSE_norm by N (mean ± s.e.) "
+        "| selection chose truth | note |"
+    )
+    rows, md = [], ["# FERL feature study", "", head, "| --- | --- | --- | --- | --- | --- | --- |"]
     for spec in a.study:
         name, gt, recording, note = (spec.split("|", 3) + ["", "", ""])[:4]
         rep = json.loads((runs / name / "report" / "report.json").read_text())
@@ -51,8 +55,8 @@ def main() -> None:
         "Selection: runs with N ≥ 2 where automatic subspace selection chose a subspace holding every column "
         "the ground truth reads "
         "(runs with one trace reuse a selection made on all traces).</p>"
-        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>start/end labels</th><th>MSE_norm by N</th>"
-        "<th>selection chose truth</th><th>note</th></tr>" + "".join(rows) + "</table>\n"
+        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>start/end labels</th>"
+        "<th>MSE_norm by N</th><th>selection chose truth</th><th>note</th></tr>" + "".join(rows) + "</table>\n"
     )
     for path, text in ((a.output, page), (str(Path(a.output).with_suffix(".md")), "\n".join(md) + "\n")):
         Path(path + ".tmp").write_text(text)

@@ -1,9 +1,10 @@
 """How often automatic subspace selection chose the ground truth's subspace.
 
-Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``): a choice is right
-when its columns hold every column the ground truth reads (``ferlctl.groundtruth.INPUTS_OF``), so the
-paper's 27-D positions and the 9-D EE + object positions both count for the position features. Runs that reused a SUBSPACE.json (``--subspace-from``,
-the one-trace runs) or fixed the subspace are counted apart, not as selections.
+Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``): a choice is
+right when its columns hold every column the ground truth reads (``ferlctl.groundtruth.INPUTS_OF``),
+so the paper's 27-D positions and the 9-D EE + object positions both count for position features.
+Runs that reused a SUBSPACE.json (``--subspace-from``, the one-trace runs) or fixed the subspace are
+counted apart, not as selections.
 
     python scripts/subspace_tally.py --study laptop --gt laptop -o tally.json runs/laptop/traces-*/seed-*/feature.json
 """
