@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -190,7 +190,8 @@ def _contradiction_warnings(learned: list[LearnedFeature]) -> None:
         why = "; ".join(f"{c.trace} {' and '.join(c.reasons)}" for c in f.checks.checks if c.reasons)
         display.warning(
             f"seed {f.member.seed}: trace(s) {','.join(map(str, f.checks.flagged))} contradict the others "
-            f"({why}, by {f.checks.folds}-fold networks trained without them); {done[f.checks.action]}"
+            f"({why}, as {f.checks.folds}-fold networks trained without them score it; a trace into ground the others "
+            f"never cover can look the same); {done[f.checks.action]}"
         )
 
 
@@ -305,6 +306,7 @@ def show(
         ),
         ("traces", f"{len(tr['ids'])} ({tr['order']}), {tr['states']} states, {tr['tuples']['total']} tuples"),
         ("trace ids", ",".join(map(str, tr["ids"]))),
+        *_trace_facts(tr),
         (
             "training",
             f"seed {t['seed']}, {t['epochs']} epochs, batch {t['batch']}, lr {t['lr']}, "
@@ -315,6 +317,19 @@ def show(
         ("ferlctl", doc["provenance"]["ferlctl_version"]),
     ]
     display.facts(str(feature_dir), rows)
+
+
+def _trace_facts(traces: dict[str, Any]) -> list[tuple[str, str]]:
+    """show's rows on the traces' labels and on those that contradict the others (when feature.json has them)."""
+    rows = []
+    if traces.get("labels"):
+        rows.append(("labels", ", ".join(f"{t}: {s} -> {e}" for t, (s, e) in traces["labels"].items())))
+    found = traces.get("contradictions")
+    if found:
+        flagged = [c for c in found["checks"] if c["reasons"]]
+        what = "; ".join(f"{c['trace']} {' and '.join(c['reasons'])}" for c in flagged) or "none"
+        rows.append(("contradicting", f"{what} ({found['action']}; {found['folds']}-fold check)"))
+    return rows
 
 
 def apply(

@@ -71,7 +71,7 @@ class LearnOptions:
     equivalence_weight: float = 10.0
     contradicting: Contradicting = Contradicting.warn  # traces that contradict the others (contradictions.py)
     check_folds: int = 5
-    check_epochs: int = 30
+    check_epochs: int = 10
 
     def __post_init__(self) -> None:
         if self.selection_epochs < 1:
