@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -45,11 +45,22 @@ SelectionFoldsOption = Annotated[
 _CANDIDATES = ",".join("+".join(c) for c in DEFAULT_CANDIDATES)
 
 
-def _states_data(path: Path) -> StatesData:
+RatingsOption = Annotated[
+    Path | None,
+    typer.Option(
+        metavar="FILE", help="Start/end ratings (0-10) per trace: trace,start_rating,end_rating (`ferlctl rate`)."
+    ),
+]
+
+
+def _states_data(path: Path, ratings: Path | None) -> StatesData:
+    """The states as learning reads them, with a ratings file's labels on the traces it rates."""
     from ferlctl.features.learn import StatesData
+    from ferlctl.features.ratings import read_ratings
     from ferlctl.kinematics.states import read_states
 
-    return StatesData.from_states(read_states(path))
+    data = StatesData.from_states(read_states(path))
+    return data if ratings is None else data.with_labels({r.trace: r.labels for r in read_ratings(ratings)})
 
 
 def learn_feature(
@@ -93,12 +104,7 @@ def learn_feature(
             "--bootstrap", help="Each seed trains on a resample of its traces (with replacement), for suggest-starts."
         ),
     ] = _LEARN.bootstrap,
-    ratings: Annotated[
-        Path | None,
-        typer.Option(
-            metavar="FILE", help="Start/end ratings (0-10) per trace: trace,start_rating,end_rating (`ferlctl rate`)."
-        ),
-    ] = None,
+    ratings: RatingsOption = None,
     contradicting: Annotated[
         Contradicting,
         typer.Option(help="Traces that contradict the others (k-fold check): off, warn, drop, flip or relabel."),
@@ -148,11 +154,7 @@ def learn_feature(
     jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
     set_workers(jobs)
     threads = set_threads(threads)
-    data = _states_data(states)
-    if ratings is not None:
-        from ferlctl.features.ratings import read_ratings
-
-        data = data.with_labels({r.trace: r.labels for r in read_ratings(ratings)})
+    data = _states_data(states, ratings)
     with display.progress_bar("learning") as bar:
         learned = learn_features(data, options, bar)
     inputs = [p for p in (states, subspace_from, ratings) if p is not None]
@@ -199,7 +201,8 @@ def _contradiction_warnings(learned: list[LearnedFeature]) -> None:
         why = "; ".join(f"{c.trace} {' and '.join(c.reasons)}" for c in f.checks.checks if c.reasons)
         display.warning(
             f"seed {f.member.seed}: trace(s) {','.join(map(str, f.checks.flagged))} contradict the others "
-            f"({why}, by {f.checks.folds}-fold networks trained without them); {done[f.checks.action]}"
+            f"({why}, as {f.checks.folds}-fold networks trained without them score it; a trace into ground the others "
+            f"never cover can look the same); {done[f.checks.action]}"
         )
 
 
@@ -237,6 +240,7 @@ def select_subspace(
     seeds: SeedsOption = "0",
     selection_epochs: SelectionEpochsOption = _LEARN.selection_epochs,
     selection_folds: SelectionFoldsOption = _LEARN.selection_folds,
+    ratings: RatingsOption = None,
     threads: ThreadsOption = None,
     jobs: JobsOption = None,
     force: ForceOption = False,
@@ -256,13 +260,14 @@ def select_subspace(
         selection_epochs=selection_epochs,
         selection_folds=selection_folds,
     )
-    claim(output, "ferlctl.subspace", [states], force=force)
+    claim(output, "ferlctl.subspace", [states, ratings], force=force)
     jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
     set_workers(jobs)
     set_threads(threads)
-    data = _states_data(states)
+    data = _states_data(states, ratings)
+    inputs = [p for p in (states, ratings) if p is not None]
     with display.progress_bar("selecting") as bar:
-        document = select_subspace_document(data, options, provenance("select-subspace", [states], recorded), bar)
+        document = select_subspace_document(data, options, provenance("select-subspace", inputs, recorded), bar)
     write_json(output, document)
     display.table(
         f"{output}: choice {document['choice']['name']}",
@@ -315,6 +320,7 @@ def show(
         ),
         ("traces", f"{len(tr['ids'])} ({tr['order']}), {tr['states']} states, {tr['tuples']['total']} tuples"),
         ("trace ids", ",".join(map(str, tr["ids"]))),
+        *_trace_facts(tr),
         (
             "training",
             f"seed {t['seed']}, {t['epochs']} epochs, batch {t['batch']}, lr {t['lr']}, "
@@ -325,6 +331,19 @@ def show(
         ("ferlctl", doc["provenance"]["ferlctl_version"]),
     ]
     display.facts(str(feature_dir), rows)
+
+
+def _trace_facts(traces: dict[str, Any]) -> list[tuple[str, str]]:
+    """show's rows on the traces' labels and on those that contradict the others (when feature.json has them)."""
+    rows = []
+    if traces.get("labels"):
+        rows.append(("labels", ", ".join(f"{t}: {s} -> {e}" for t, (s, e) in traces["labels"].items())))
+    found = traces.get("contradictions")
+    if found:
+        flagged = [c for c in found["checks"] if c["reasons"]]
+        what = "; ".join(f"{c['trace']} {' and '.join(c['reasons'])}" for c in flagged) or "none"
+        rows.append(("contradicting", f"{what} ({found['action']}; {found['folds']}-fold check)"))
+    return rows
 
 
 def apply(
