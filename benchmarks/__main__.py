@@ -1,24 +1,34 @@
-"""Run all benchmarks, or the ones named on the command line (``python -m benchmarks ingest``)."""
+"""Run all benchmarks, or the ones named (``python -m benchmarks ingest``); ``--markdown`` for the README table.
+
+Each suite's ``run()`` returns its rows; one table of all of them is printed at the end.
+"""
 
 from __future__ import annotations
 
 import importlib
 import sys
+import time
 
-SUITES = ["ingest", "kinematics", "learning", "planning", "irl"]
+from benchmarks.table import Row, machine, print_table
+
+SUITES = ["ingest", "kinematics", "learning", "evaluate", "planning", "irl"]
 
 
 def main() -> None:
-    """Import and run each requested suite's ``run()``; a suite not written yet is skipped."""
-    for name in sys.argv[1:] or SUITES:
-        try:
-            module = importlib.import_module(f"benchmarks.bench_{name}")
-        except ModuleNotFoundError as err:
-            if err.name != f"benchmarks.bench_{name}":
-                raise
-            continue
-        print(f"\n=== {name}")
-        module.run()
+    """Import and run each requested suite, then print every row in one table."""
+    names = [a for a in sys.argv[1:] if not a.startswith("--")] or SUITES
+    unknown = [n for n in names if n not in SUITES]
+    if unknown:
+        sys.exit(f"unknown suite(s) {', '.join(unknown)}; choose from {', '.join(SUITES)}")
+    print(f"before: {machine()}", flush=True)
+    rows: list[Row] = []
+    for name in names:
+        start = time.perf_counter()
+        print(f"=== {name} ...", flush=True)
+        rows += importlib.import_module(f"benchmarks.bench_{name}").run()
+        print(f"=== {name}: {time.perf_counter() - start:.0f} s", flush=True)
+    print(f"after: {machine()}\n", flush=True)
+    print_table(rows, markdown="--markdown" in sys.argv)
 
 
 main()

@@ -1,13 +1,19 @@
 """FERL feature learning on the real traces of ../shared/data/ferl (skipped when absent).
 
-Per feature at 10 traces with the paper's hyper-parameters (batch 32, 100 epochs): training time
-beside the authors' code (about 11 s per 1,000 tuples here: a per-sample Dataset and DataLoader),
-an ensemble of 10 seeds, threads, how often subspace selection picks the subspace the ground
-truth lives in, and MSE_norm beside the authors' figures.
+Speed on the laptop traces at 10 traces with the paper's hyper-parameters (batch 32, 100 epochs),
+beside the plain PyTorch loop of :mod:`benchmarks.plain_loop` on the same tuples (timed over 2
+epochs for one feature and 1 epoch per ensemble member, scaled to 100: an epoch costs the same
+throughout): one feature's training in-process, and whole ``ferlctl`` processes for one feature and
+for the 10-seed ensemble, which include starting Python, importing torch and (the ensemble)
+selecting the subspace, none of which the baseline pays. The other features train at the same
+rate per tuple, so they are left out of the speed rows. Then quality: how often automatic subspace
+selection picks the ground truth's subspace, and MSE_norm at 10 traces (3 seeds, known subspace)
+beside the paper's figures (reported there, not measured here).
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tempfile
@@ -17,119 +23,138 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks.plain_loop import seconds_per_epoch
+from benchmarks.table import Row
+from ferlctl import runtime
 from ferlctl.evaluate.metrics import score_feature
 from ferlctl.evaluate.testset import make_testset
 from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, select_subspaces, write_features
 from ferlctl.features.learn import choose_traces
+from ferlctl.features.tuples import build_tuples
 from ferlctl.groundtruth import SUBSPACE_OF, evaluate_gt
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.states import read_states
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "ferl"
-FEATURES = {  # recording set -> (ground truth, scene, authors' MSE_norm at 10 traces)
+FEATURES = {  # recording set -> (ground truth, scene, the paper's MSE_norm at 10 traces)
     "laptop": ("laptop", "laptop.yaml", 0.006),
     "coffee": ("coffee", "laptop.yaml", 0.052),
     "proxemics": ("proxemics", "laptop.yaml", 0.089),
     "betweenobjects": ("between_objects", "between_objects.yaml", 0.81),
 }
-AUTHORS_SECONDS_PER_1000_TUPLES = 11.0
+CLI = [sys.executable, "-m", "ferlctl"]
+WRAPPED = [sys.executable, "-m", "benchmarks.critical_path"]
+BASELINE = "plain PyTorch loop (DataLoader + Adam), same tuples"
+PAPER_PICKS = "paper, 36-D study (reported)"
+PAPER_MSE = "paper, authors' code (reported, unclipped)"
 
 
-def _states(tmp: Path, feature: str, scene: str) -> StatesData:
+def _states(tmp: Path, feature: str, scene: str) -> Path:
     traces, states = tmp / f"{feature}.traces.parquet", tmp / f"{feature}.states.parquet"
-    cli = [sys.executable, "-m", "ferlctl"]
+    recording = str(SHARED / "ros2" / feature)
     subprocess.run(
-        [
-            *cli,
-            "ingest",
-            str(SHARED / "ros2" / feature),
-            "--scene",
-            str(ROOT / "examples/scenes" / scene),
-            "-o",
-            str(traces),
-        ],
+        [*CLI, "ingest", recording, "--scene", str(ROOT / "examples/scenes" / scene), "-o", str(traces)],
         check=True,
         capture_output=True,
     )
-    subprocess.run([*cli, "states", str(traces), "-o", str(states)], check=True, capture_output=True)
-    return StatesData.from_states(read_states(states))
+    subprocess.run([*CLI, "states", str(traces), "-o", str(states)], check=True, capture_output=True)
+    return states
 
 
-def _mse_norm(data: StatesData, options: LearnOptions, gt: str, tmp: Path, *, clip: bool) -> tuple[float, float]:
+def _process(*args: object) -> dict[str, float]:
+    """Wall, CPU and CPU critical path (see :mod:`benchmarks.critical_path`) of one ferlctl command."""
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "report.json"
+        start = time.perf_counter()
+        done = subprocess.run([*WRAPPED, report, *map(str, args)], check=False, capture_output=True, cwd=ROOT)
+        wall = time.perf_counter() - start
+        if done.returncode:
+            raise RuntimeError(done.stderr.decode())
+        return {**json.loads(report.read_text()), "wall": wall}
+
+
+def _plain(data: StatesData, seed: int, options: LearnOptions, epochs: int) -> float:
+    """Seconds of the plain loop for the full epochs, timed over ``epochs``."""
+    _, x = data.columns(list(options.subspace or ["positions"]))
+    specs = data.specs(choose_traces(data, options, seed))
+    tuples = build_tuples(specs, data.order, repeat=options.repeat, weight=options.equivalence_weight)
+    return seconds_per_epoch(x, tuples, options.config, epochs, seed) * options.config.epochs
+
+
+def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
+    """Laptop at 10 traces: one feature's training, whole processes for one feature and the 10-seed ensemble."""
+    options = LearnOptions(subspace=["positions"], traces=10, seeds=(0,))
+    plain_one = _plain(laptop, 0, options, 2)
+    start = time.process_time()
+    (learned,) = learn_features(laptop, options)
+    training = time.process_time() - start
+    figure = f"learn-feature laptop, 10 traces, 1 seed: training ({len(learned.tuples):,} tuples)"
+    rows = [Row("learning", figure, training, "s", BASELINE, plain_one, "in-process, one thread")]
+    one = _process("learn-feature", states, "--traces", 10, "--subspace", "positions", "-o", tmp / "one")
+    figure = "learn-feature laptop, 10 traces, 1 seed: whole process"
+    rows.append(Row("learning", figure, one["critical"], "s", BASELINE, plain_one, f"wall {one['wall']:.1f} s"))
+    ensemble = LearnOptions(subspace=["positions"], traces=10, seeds=tuple(range(10)))
+    plain_ten = sum(_plain(laptop, seed, ensemble, 1) for seed in ensemble.seeds)
+    base = "plain loop, the 10 members in turn"
+    for label, extra in (("a worker per core (default)", ()), ("one process, --jobs 1", ("--jobs", 1))):
+        run = _process("learn-feature", states, "--traces", 10, "--seeds", "0-9", *extra, "-o", tmp / "ten", "--force")
+        figure = f"learn-feature laptop, 10 seeds x 10 traces: whole process, {label}"
+        note = f"with subspace selection (the loop without); CPU {run['cpu']:.1f} s, wall {run['wall']:.1f} s"
+        rows.append(Row("learning", figure, run["critical"], "s", base, plain_ten, note))
+    return rows
+
+
+def _mse_norms(data: StatesData, options: LearnOptions, gt: str, tmp: Path) -> dict[str, float]:
+    """Mean MSE_norm of the options' seeds on 10,000 uniform test states, unclipped and clipped."""
     objects = {n: tuple(v) for n, v in data.meta["traces"][0]["objects"].items()}
     test_x, layout = make_testset(RobotModel.load(), objects, 10_000, seed=0)
     truth = evaluate_gt(gt, torch.as_tensor(test_x), layout)
     above = torch.as_tensor(test_x[:, layout.columns.index(f"{layout.ee_frame}.z")] > 0)
-    values = []
+    values: dict[str, list[float]] = {"unclipped": [], "clipped": []}
     for feature in learn_features(data, options):
         path = tmp / f"{gt}-{feature.member.seed}-{feature.groups[0]}"
         write_features(path, [feature], data, options, 1, {"ferlctl_version": "bench"})
         loaded = load_feature(path)
-        idx = [layout.columns.index(c) for c in loaded.columns]
-        values.append(
-            score_feature(loaded, torch.as_tensor(test_x[:, idx]), truth, above, clip=clip)["all"]["mse_norm"]
-        )
-    return float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values)))
+        x = torch.as_tensor(test_x[:, [layout.columns.index(c) for c in loaded.columns]])
+        for clip, key in ((False, "unclipped"), (True, "clipped")):
+            values[key].append(score_feature(loaded, x, truth, above, clip=clip)["all"]["mse_norm"])
+    return {key: float(np.mean(v)) for key, v in values.items()}
 
 
-def run() -> None:
-    """Print the learning figures."""
+def _quality(datasets: dict[str, StatesData], tmp: Path) -> list[Row]:
+    """Subspace picks (both selection settings) and MSE_norm with the known subspace, unclipped and clipped."""
+    rows = []
+    for folds, label in ((1, "the paper's single split"), (2, "both halves held out in turn (default)")):
+        right = 0
+        for name, data in datasets.items():
+            options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds)
+            picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
+            right += sum(p.chosen == SUBSPACE_OF[FEATURES[name][0]] for p in picks)
+        figure = f"subspace selection picks the ground truth's, 4 features x 10 seeds, {label}"
+        rows.append(Row("learning", figure, 100 * right / 40, "%", PAPER_PICKS, 85.0, higher_is_better=True))
+    for name, data in datasets.items():
+        gt, _, paper = FEATURES[name]
+        scores = _mse_norms(data, LearnOptions(subspace=[SUBSPACE_OF[gt]], traces=10, seeds=(0, 1, 2)), gt, tmp)
+        for label, value in scores.items():
+            figure = f"MSE_norm {name}, 10 traces, 3 seeds, {label}"
+            rows.append(Row("learning", figure, value, "", PAPER_MSE, paper, higher_is_better=False))
+    return rows
+
+
+def run() -> list[Row]:
+    """The learning rows: speed, then quality."""
     if not (SHARED / "ros2").is_dir():
-        print("skipped: ../shared/data/ferl is not present")
-        return
-    torch.set_num_threads(1)
+        print("learning: skipped, ../shared/data/ferl is not present")
+        return []
+    runtime.set_threads(1)
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        datasets = {f: _states(tmp, f, scene) for f, (_, scene, _) in FEATURES.items()}
-        print(f"{'feature':<16}{'tuples':>8}{'ferlctl':>10}{'authors (est.)':>16}{'speed-up':>10}")
-        for name, data in datasets.items():
-            options = LearnOptions(subspace=[SUBSPACE_OF[FEATURES[name][0]]], traces=10, seeds=(0,))
-            start = time.perf_counter()
-            (learned,) = learn_features(data, options)
-            seconds = time.perf_counter() - start
-            authors = len(learned.tuples) / 1000 * AUTHORS_SECONDS_PER_1000_TUPLES
-            print(f"{name:<16}{len(learned.tuples):>8}{seconds:>9.2f}s{authors:>15.0f}s{authors / seconds:>9.0f}x")
-        laptop = datasets["laptop"]
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            start = time.perf_counter()
-            learn_features(laptop, LearnOptions(subspace=["positions"], traces=10, seeds=(0,)))
-            print(f"laptop, 1 seed, {threads} thread(s): {time.perf_counter() - start:.2f} s")
-        same = choose_traces(laptop, LearnOptions(traces=10), 0)
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            start = time.perf_counter()
-            learn_features(laptop, LearnOptions(subspace=["positions"], trace_ids=same, seeds=tuple(range(10))))
-            print(
-                f"laptop, ensemble of 10 seeds on the same 10 traces, {threads} thread(s): "
-                f"{time.perf_counter() - start:.2f} s"
-            )
-        start = time.perf_counter()
-        learn_features(laptop, LearnOptions(subspace=["positions"], traces=10, seeds=tuple(range(10))))
-        print(f"laptop, ensemble of 10 seeds, each its own 10 traces, 2 threads: {time.perf_counter() - start:.2f} s")
-        torch.set_num_threads(1)
-        for folds in (1, 2):
-            label = "the paper's single split" if folds == 1 else "both halves held out in turn (default)"
-            print(f"\nsubspace selection at 10 traces, 10 seeds, {label}: picks of the ground truth's subspace")
-            total = 0
-            for name, data in datasets.items():
-                options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds)
-                picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
-                right = sum(p.chosen == SUBSPACE_OF[FEATURES[name][0]] for p in picks)
-                total += right
-                print(f"  {name:<16}{right}/10 ({SUBSPACE_OF[FEATURES[name][0]]})")
-            print(f"  overall {total}/40 ({total / 40:.0%}; the paper reports about 85%)")
-        print("\nMSE_norm at 10 traces, 3 seeds, 10,000 uniform test states (mean +- s.e.)")
-        print(f"{'feature':<16}{'known subspace':>18}{'clipped':>18}{'auto subspace':>18}{'authors':>10}")
-        for name, data in datasets.items():
-            gt, _, authors = FEATURES[name]
-            known = LearnOptions(subspace=[SUBSPACE_OF[gt]], traces=10, seeds=(0, 1, 2))
-            auto = LearnOptions(traces=10, seeds=(0, 1, 2))
-            a = _mse_norm(data, known, gt, tmp, clip=False)
-            c = _mse_norm(data, known, gt, tmp, clip=True)
-            s = _mse_norm(data, auto, gt, tmp, clip=False)
-            print(
-                f"{name:<16}{a[0]:>10.3f} +- {a[1]:.3f}{c[0]:>10.3f} +- {c[1]:.3f}{s[0]:>10.3f} +- {s[1]:.3f}"
-                f"{authors:>10.3f}"
-            )
+        paths = {f: _states(tmp, f, scene) for f, (_, scene, _) in FEATURES.items()}
+        datasets = {f: StatesData.from_states(read_states(p)) for f, p in paths.items()}
+        rows = _speed(datasets["laptop"], paths["laptop"], tmp)
+        runtime.set_workers(runtime.ensemble_compute(None, None, 10)[0])  # the quality runs as ferlctl would
+        try:
+            return rows + _quality(datasets, tmp)
+        finally:
+            runtime.set_workers(1)

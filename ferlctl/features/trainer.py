@@ -386,7 +386,7 @@ def _train(x: np.ndarray, members: list[MemberData], config: TrainConfig, progre
         batches = epoch_batches(ranked, rngs, config.batch)
         bonus = batches["bonus"] * _ranges(slabs, states, ranked).unsqueeze(0) if labelled else None
         for k, idx, y, w, step_bonus in _steps(batches, bonus, len(ranked)):
-            slabs.step(k, stacked_gradients(slabs.params(k), states[idx], y, w, step_bonus), config)
+            slabs.step(k, stacked_gradients(slabs.params(k), _F.embedding(idx, states), y, w, step_bonus), config)
         everyone = slabs.params(len(ranked))
         for e, member in enumerate(ranked):
             curves[e].append(ferl_loss(states, [p[e] for p in everyone], member.tuples, member.rows))
