@@ -54,16 +54,17 @@ def correct(
     from ferlctl.cli import display
     from ferlctl.errors import UsageError
     from ferlctl.recordings.corrections import load_correction
-    from ferlctl.reward.beliefs import REPORT_SCHEMA, BeliefGrid, write_report
-    from ferlctl.reward.confidence import THRESHOLD
-    from ferlctl.reward.correct import CorrectOptions, correct_recording
-    from ferlctl.reward.corrections import Rule
-    from ferlctl.reward.terms import read_reward, write_reward
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
     inputs = [reward, correction, scene, expand, truth]
     claim(output, "ferlctl.reward", inputs, force=force)
+    from ferlctl.reward.beliefs import REPORT_SCHEMA, BeliefGrid, write_report
+    from ferlctl.reward.confidence import THRESHOLD
+    from ferlctl.reward.correct import CorrectOptions, correct_recording
+    from ferlctl.reward.corrections import Rule
+    from ferlctl.reward.terms import read_reward, write_reward
+
     if report is not None:
         claim(report, REPORT_SCHEMA, [*inputs, output], force=force)
     set_threads(1)
@@ -127,14 +128,15 @@ def simulate_corrections(
     """A simulated person pushes the robot toward the true reward; writes recordings and both rewards."""
     from ferlctl.artefacts import provenance, staged_path, write_json
     from ferlctl.cli import display
-    from ferlctl.kinematics.model import RobotModel
-    from ferlctl.reward.terms import write_reward
     from ferlctl.runtime import set_threads
     from ferlctl.scene import Scene, load_scene
+
+    claim(output, "ferlctl.corrections", [scene], force=force)
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.reward.terms import write_reward
     from ferlctl.simulate.corrections import TASKS
     from ferlctl.simulate.corrections import simulate_corrections as run
 
-    claim(output, "ferlctl.corrections", [scene], force=force)
     set_threads(1)
     loaded = load_scene(scene) if scene else Scene({})
     with staged_path(output) as target:

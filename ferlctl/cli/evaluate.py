@@ -34,12 +34,13 @@ def testset(
     recorded = parameters(locals(), exclude=("force",))
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
-    from ferlctl.evaluate.testset import testset_states
-    from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
     claim(output, "ferlctl.testset", [scene, urdf], force=force)
+    from ferlctl.evaluate.testset import testset_states
+    from ferlctl.kinematics.model import RobotModel
+
     set_threads(1)
     model = RobotModel.load(robot, urdf)
     result = testset_states(model, load_scene(scene).objects if scene else {}, n, seed=seed, above_table=above_table)
@@ -75,11 +76,12 @@ def evaluate(
 ) -> None:
     """MSE and MSE_norm of learned features against a ground truth, with the paper's figures."""
     from ferlctl.cli import display
-    from ferlctl.evaluate.scoring import constant_warnings, write_report
-    from ferlctl.evaluate.scoring import evaluate as run_evaluate
     from ferlctl.runtime import set_threads
 
     claim(output, "ferlctl.report", [testset, *feature_dirs], force=force)
+    from ferlctl.evaluate.scoring import constant_warnings, write_report
+    from ferlctl.evaluate.scoring import evaluate as run_evaluate
+
     set_threads(1)
     with display.progress_bar("") as bar:
         report = run_evaluate(feature_dirs, gt, testset, clip=clip, parameters={"gt": gt, "clip": clip}, progress=bar)

@@ -124,12 +124,15 @@ def learn_feature(
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
     from ferlctl.errors import UsageError
-    from ferlctl.features.learn import learn_features, subspace_from_file
-    from ferlctl.features.store import write_features
     from ferlctl.runtime import ensemble_compute, set_threads, set_workers
 
     if subspace_from is not None and subspace != "auto":
         raise UsageError("give either `subspace` or `subspace_from`")
+    kind = "ferlctl.feature" if len(parse_seeds(seeds)) == 1 else "ferlctl.ensemble"
+    claim(output, kind, [states, subspace_from, ratings], force=force)
+    from ferlctl.features.learn import learn_features, subspace_from_file
+    from ferlctl.features.store import write_features
+
     origin = subspace_from_file(subspace_from) if subspace_from is not None else None
     groups = list(origin.choice["groups"]) if origin else None if subspace == "auto" else parse_subspace(subspace)
     options = LearnOptions(
@@ -149,8 +152,6 @@ def learn_feature(
         check_folds=check_folds,
         check_epochs=check_epochs,
     )
-    kind = "ferlctl.feature" if len(options.seeds) == 1 else "ferlctl.ensemble"
-    claim(output, kind, [states, subspace_from, ratings], force=force)
     jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
     set_workers(jobs)
     threads = set_threads(threads)
@@ -249,7 +250,6 @@ def select_subspace(
     recorded = parameters(locals(), exclude=("states", "force"))
     from ferlctl.artefacts import provenance, write_json
     from ferlctl.cli import display
-    from ferlctl.features.learn import select_subspace_document
     from ferlctl.runtime import ensemble_compute, set_threads, set_workers
 
     options = LearnOptions(
@@ -261,6 +261,8 @@ def select_subspace(
         selection_folds=selection_folds,
     )
     claim(output, "ferlctl.subspace", [states, ratings], force=force)
+    from ferlctl.features.learn import select_subspace_document
+
     jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
     set_workers(jobs)
     set_threads(threads)
@@ -358,10 +360,11 @@ def apply(
     """Evaluate a learned feature on states."""
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
+
+    claim(output, "ferlctl.apply", [feature_dir, states], force=force)
     from ferlctl.features.store import apply_feature, load_feature, values_summary
     from ferlctl.kinematics.states import read_states
 
-    claim(output, "ferlctl.apply", [feature_dir, states], force=force)
     feature = load_feature(feature_dir, clip=clip)
     result = apply_feature(feature, read_states(states))
     meta = {

@@ -245,12 +245,13 @@ def simulate_demos(
     """Near-optimal demonstrations under a task's true reward (the planner with restarts and noise)."""
     from ferlctl.artefacts import staged_path
     from ferlctl.cli import display
-    from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import Scene, load_scene
-    from ferlctl.simulate.demos import simulate_demos as run
 
     claim(output, "ferlctl.recording", [scene], force=force)
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.simulate.demos import simulate_demos as run
+
     set_threads(1)
     with staged_path(output) as target:
         made = run(

@@ -153,7 +153,10 @@ ForceOption = Annotated[
 
 
 def claim(output: Path, kind: str, inputs: Sequence[Path | None], *, force: bool = False) -> None:
-    """Refuse an output that would destroy an input or the user's files; say what it replaces."""
+    """Refuse an output that would destroy an input or the user's files; say what it replaces.
+
+    Commands call it before importing torch (about 2 s), so a missing input or a refused output answers at once.
+    """
     from ferlctl.artefacts import claim_output
     from ferlctl.cli import display
 

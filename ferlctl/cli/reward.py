@@ -56,10 +56,11 @@ def reward_init(
 ) -> None:
     """Write a reward: cost(s) = sum_k theta_k phi_k(s) / range_k (reward = -cost)."""
     from ferlctl.cli import display
-    from ferlctl.reward.terms import make_reward, make_term, write_reward
 
     parsed = _terms(term, range_ or [])
     claim(output, "ferlctl.reward", [Path(name) for name, _, _ in parsed if Path(name).exists()], force=force)
+    from ferlctl.reward.terms import make_reward, make_term, write_reward
+
     reward = make_reward([make_term(name, weight, range_=span) for name, weight, span in parsed])
     write_reward(output, reward)
     _show_terms(str(output), reward)
@@ -100,11 +101,12 @@ def pairs(
     recorded = parameters(locals(), exclude=("force",))
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
-    from ferlctl.kinematics.model import RobotModel
-    from ferlctl.planning.pairs import generate_pairs, write_pairs
     from ferlctl.runtime import set_threads
 
     claim(output, "ferlctl.pairs", [], force=force)
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.planning.pairs import generate_pairs, write_pairs
+
     set_threads(1)
     drawn = generate_pairs(RobotModel.load(robot, None), n, seed=seed, min_distance=min_distance)
     write_pairs(output, drawn, provenance("pairs", [], recorded))

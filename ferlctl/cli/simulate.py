@@ -48,13 +48,14 @@ def simulate_traces(
     each trace's positions are written into its trace_start annotation, where ingest reads them.
     """
     from ferlctl.cli import display
-    from ferlctl.features.suggest import read_starts
-    from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
-    from ferlctl.simulate.traces import TeacherStyle, simulate_recording
 
     claim(output, "ferlctl.recording", [scene, urdf, starts], force=force)
+    from ferlctl.features.suggest import read_starts
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.simulate.traces import TeacherStyle, simulate_recording
+
     set_threads(1)
     model = RobotModel.load(robot, urdf)
     loaded = load_scene(scene) if scene else None

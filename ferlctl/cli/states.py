@@ -40,13 +40,14 @@ def states(
     recorded = parameters(locals(), exclude=("traces", "force"))
     from ferlctl.artefacts import provenance, read_table, write_table
     from ferlctl.cli import display
-    from ferlctl.kinematics.layout import StateLayout
-    from ferlctl.kinematics.model import RobotModel
-    from ferlctl.kinematics.states import build_states
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
     claim(output, "ferlctl.states", [traces, urdf, scene], force=force)
+    from ferlctl.kinematics.layout import StateLayout
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.kinematics.states import build_states
+
     set_threads(threads)
     table, meta = read_table(traces, "traces", ("dataset", "traces"))
     model = RobotModel.load(robot, urdf, base=base, ee=ee)

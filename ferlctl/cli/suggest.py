@@ -46,13 +46,14 @@ def suggest_starts(
     """Suggest start configurations for new traces where an ensemble of learned features disagrees."""
     recorded = parameters(locals(), exclude=("feature_dir", "candidates", "force", "figure"))
     from ferlctl.cli import display
-    from ferlctl.features.suggest import suggest_starts as run_suggest
-    from ferlctl.features.suggest import write_suggestion
     from ferlctl.runtime import set_threads
 
     options = SuggestOptions(k=k, score=score, pool=pool, seed=seed)
     page = figure if figure is not None else output.with_suffix(".html")
     claim(output, "ferlctl.suggest-starts", [feature_dir, candidates], force=force)
+    from ferlctl.features.suggest import suggest_starts as run_suggest
+    from ferlctl.features.suggest import write_suggestion
+
     claim(page, "ferlctl.starts-figure", [feature_dir, candidates, output], force=force)
     set_threads(1)
     with display.progress_bar("suggesting") as bar:

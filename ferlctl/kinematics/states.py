@@ -89,7 +89,7 @@ def read_states(path: Path, kind: str = "states") -> States:
     layout = StateLayout.from_json(meta["states"]["layout"])
     missing = [c for c in [*layout.columns, "trace", "step"] if c not in table.column_names]
     if missing:
-        msg = f"{path}: {kind} lack column(s) {', '.join(missing[:5])}"
+        msg = f"{path}: {kind} without column(s) {', '.join(missing[:5])}"
         raise ArtefactError(msg)
     numeric = [c for c in layout.columns if pa.types.is_floating(table.schema.field(c).type)]
     if len(numeric) != len(layout.columns):

@@ -1,4 +1,4 @@
-"""The simulated table pipeline (3 seeds, evaluated once per module) that the report tests read."""
+"""The simulated table pipeline (one recording, an ensemble of 3 seeds, evaluated once per module) the report tests read."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ def table_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path
     tmp = tmp_path_factory.mktemp("table")
     testset = tmp / "test.parquet"
     assert run_cli("testset", "--scene", SCENE, "--above-table", "-n", "10000", "-o", testset).code == 0
-    features = [pipeline(tmp, "table", seed, []) for seed in (0, 1, 2)]
+    ensemble = pipeline(tmp, "table", 0, [], seeds="0-2")
+    features = sorted(ensemble.glob("seed-*"))
     report = tmp / "report"
     result = run_cli("evaluate", *features, "--gt", "table", "--testset", testset, "-o", report)
     assert result.code == 0, result.stderr

@@ -40,7 +40,8 @@ def reference(name: str, rows: np.ndarray) -> np.ndarray:
     return values
 
 
-def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str]) -> Path:
+def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str], seeds: str | None = None) -> Path:
+    """Simulated traces of GT -> ingest -> states -> learn-feature (the teacher's seed, or SEEDS as an ensemble)."""
     sim, traces, states, feature = (
         tmp / f"{teacher_seed}.mcap",
         tmp / f"{teacher_seed}.t",
@@ -53,6 +54,6 @@ def pipeline(tmp: Path, gt: str, teacher_seed: int, learn: list[str]) -> Path:
     )
     assert run_cli("ingest", sim, "-o", traces).code == 0
     assert run_cli("states", traces, "-o", states).code == 0
-    result = run_cli("learn-feature", states, *learn, "--seeds", teacher_seed, "-o", feature)
+    result = run_cli("learn-feature", states, *learn, "--seeds", seeds or teacher_seed, "-o", feature)
     assert result.code == 0, result.stderr
     return feature

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pyarrow.parquet as pq
 import pytest
 
 from ferlctl.evaluate.metrics import best_constant
@@ -251,10 +252,13 @@ def test_evaluate_bad_input(table_run: tuple[Path, list[Path], Path], tmp_path: 
     )
     bare = tmp_path / "bare.parquet"
     assert run_cli("testset", "-n", "50", "-o", bare).code == 0  # no scene: no object columns
+    read = json.loads((features[0] / "feature.json").read_text())["subspace"]["columns"][0]
+    lacking = tmp_path / "lacking.parquet"
+    pq.write_table(pq.read_table(bare).drop_columns([read]), lacking)
     assert_user_error(
-        run_cli("evaluate", features[0], "--gt", "table", "--testset", bare, "-o", tmp_path / "r"),
+        run_cli("evaluate", features[0], "--gt", "table", "--testset", lacking, "-o", tmp_path / "r"),
         1,
-        "lacks the feature's column",
+        f"test set without column(s) {read}",
     )
     assert_user_error(
         run_cli("evaluate", features[0], "--gt", "laptop", "--testset", bare, "-o", tmp_path / "r"),

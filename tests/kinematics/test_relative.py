@@ -67,5 +67,5 @@ def test_candidates_expand_per_object_and_unknown_groups_name_the_known() -> Non
     assert layout.missing(["j2s7s300_link_3.y-human.y", "j2s7s300_link_3.y-cup.y"]) == ["j2s7s300_link_3.y-cup.y"]
     bare = RawStateBuilder(RobotModel.load(), []).layout
     assert bare.expand([("positions",), ("relative:*",)]) == [("positions",)]
-    with pytest.raises(FeatureError, match="need scene objects"):
+    with pytest.raises(FeatureError, match="stand for objects that move, and none does"):
         bare.expand([("relative:*",)])
