@@ -86,7 +86,8 @@ def validate_artefact(path: Path, schema_name: str) -> dict[str, object]:
     return doc
 
 
-# Slow tests (batches through make and Slurm, whole simulated teaching sessions) run in `make test-slow`.
+# Slow tests (batches through make and Slurm, whole simulated teaching sessions, the longer bad-input sweeps of
+# commands that load torch for every case) run in `make test-slow`; CI runs both tiers.
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "slow: takes tens of seconds (run with -m slow or FERLCTL_SLOW_TESTS=1)")
     config.addinivalue_line("markers", "slurm: brings up a one-node Slurm cluster (root, apt)")

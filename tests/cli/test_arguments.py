@@ -33,6 +33,7 @@ def test_learn_feature_values(
     assert not (tmp_path / "f").exists()
 
 
+@pytest.mark.slow
 def test_wrong_artefacts_where_others_are_expected(chain: dict[str, Path], tmp_path: Path) -> None:
     assert_user_error(run_cli("states", chain["states"], "-o", tmp_path / "s"), 1, "states artefact, not traces")
     assert_user_error(run_cli("learn-feature", chain["traces"], *LEARN, "-o", tmp_path / "f"), 1, "states")
@@ -55,6 +56,7 @@ def test_wrong_artefacts_where_others_are_expected(chain: dict[str, Path], tmp_p
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_empty_and_odd_states(chain: dict[str, Path], tmp_path: Path) -> None:
     table = pq.read_table(chain["states"])
     empty = tmp_path / "empty.parquet"

@@ -71,6 +71,7 @@ def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None
     assert 'id="maps"' in (tmp_path / "r" / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_demonstration_commands_refuse_bad_input(demos: Path, tmp_path: Path) -> None:
     out = tmp_path / "x"
     assert_user_error(run_cli("irl", demos, "--scene", SCENE, "--demos", "9", "-o", out), 2, "--demos 9", "holds 3")

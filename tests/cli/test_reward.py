@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from ferlctl.planning import read_trajectories
 from tests.cli.conftest import SCENE
@@ -34,6 +35,7 @@ def test_reward_pairs_plan_and_replay(tmp_path: Path) -> None:
         assert np.array_equal(rows, planned.waypoints[k])
 
 
+@pytest.mark.slow
 def test_reward_and_plan_bad_input(tmp_path: Path) -> None:
     out = tmp_path / "x"
     assert_user_error(run_cli("reward", "init", "--term", "table=x", "-o", out), 2, "--term table=x")

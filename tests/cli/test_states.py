@@ -16,6 +16,7 @@ from tests.conftest import assert_user_error, run_cli
 from tests.kinematics.helpers import TOY_URDF, write_traces
 
 
+@pytest.mark.slow
 def test_bad_inputs_give_one_line_errors(tmp_path: Path) -> None:
     toy = tmp_path / "toy.urdf"
     toy.write_text(TOY_URDF)

@@ -14,6 +14,7 @@ from tests.conftest import run_cli
 from tests.features.helpers import quality
 
 
+@pytest.mark.slow
 def test_select_subspace_then_reuse_and_artefacts(coffee_states: Path, tmp_path: Path) -> None:
     sub = tmp_path / "sub.json"
     result = run_cli("select-subspace", coffee_states, "--traces", "8", "--seeds", "0-1", "-o", sub)

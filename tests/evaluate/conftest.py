@@ -1,4 +1,4 @@
-"""The simulated table pipeline (one recording, an ensemble of 3 seeds, evaluated once per module) the report tests read."""
+"""The simulated table pipeline (one recording, a 3-seed ensemble, evaluated once per module) the report tests read."""
 
 from __future__ import annotations
 

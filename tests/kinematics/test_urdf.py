@@ -201,6 +201,7 @@ def test_a_broken_urdf_is_refused_in_one_line_naming_the_element(
     assert capfd.readouterr() == ("", "")
 
 
+@pytest.mark.slow
 def test_the_cli_loads_a_lab_urdf_with_one_note_and_refuses_a_tree_without_ee(tmp_path: Path) -> None:
     traces, out = tmp_path / "traces.parquet", tmp_path / "states.parquet"
     write_traces(traces, LAB_JOINTS, np.linspace(-1, 1, 12).reshape(3, 4), {"cup": [0.5, 0.0, 0.8]})

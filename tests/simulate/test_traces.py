@@ -17,7 +17,9 @@ from tests.conftest import run_cli
 from tests.evaluate.helpers import SCENE
 
 
-@pytest.mark.parametrize("fmt", ["ros1", "ros2", "mcap"])
+@pytest.mark.parametrize(
+    "fmt", [pytest.param("ros1", marks=pytest.mark.slow), pytest.param("ros2", marks=pytest.mark.slow), "mcap"]
+)
 def test_simulated_teacher_writes_recordings_ingest_reads(tmp_path: Path, fmt: str) -> None:
     out = tmp_path / ("sim.bag" if fmt == "ros1" else "sim" if fmt == "ros2" else "sim.mcap")
     result = run_cli(
