@@ -130,10 +130,11 @@ def learn_feature(
         raise UsageError("give either `subspace` or `subspace_from`")
     kind = "ferlctl.feature" if len(parse_seeds(seeds)) == 1 else "ferlctl.ensemble"
     claim(output, kind, [states, subspace_from, ratings], force=force)
-    from ferlctl.features.learn import learn_features, subspace_from_file
-    from ferlctl.features.store import write_features
+    origin = None
+    if subspace_from is not None:
+        from ferlctl.features.learn import subspace_from_file
 
-    origin = subspace_from_file(subspace_from) if subspace_from is not None else None
+        origin = subspace_from_file(subspace_from)
     groups = list(origin.choice["groups"]) if origin else None if subspace == "auto" else parse_subspace(subspace)
     options = LearnOptions(
         subspace=groups,
@@ -152,6 +153,9 @@ def learn_feature(
         check_folds=check_folds,
         check_epochs=check_epochs,
     )
+    from ferlctl.features.learn import learn_features
+    from ferlctl.features.store import write_features
+
     jobs, threads = ensemble_compute(threads, jobs, len(options.seeds))
     set_workers(jobs)
     threads = set_threads(threads)
