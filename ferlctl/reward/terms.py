@@ -12,6 +12,7 @@ scorer to apply. See schemas/reward.schema.json.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from dataclasses import dataclass
@@ -304,7 +305,7 @@ _FOLDER_NAMES = {"feature": "a FEATURE_DIR", "ensemble": "an ensemble folder", "
 
 
 class _LearnedTerm(torch.nn.Module):
-    """A feature or an ensemble (members sharing columns and architecture), batched over members:
+    """A feature or the members of an ensemble that share columns and architecture, batched over members:
     the mean of each member's (raw - min) / (max - min) on the columns it reads."""
 
     def __init__(self, members: list[LoadedFeature], picker: ColumnPicker, dtype: torch.dtype) -> None:
@@ -325,6 +326,21 @@ class _LearnedTerm(torch.nn.Module):
         x = self.picker(states)
         raw = forward_raw(list(self.params), x.unsqueeze(0).expand(len(self.minimum), -1, -1))
         return ((raw - self.minimum) / self.span).mean(0)
+
+
+class _MixedEnsemble(torch.nn.Module):
+    """An ensemble whose members read different columns (selection may choose per seed): the mean over all
+    members, computed as the member-count-weighted mean of batched parts that share columns."""
+
+    def __init__(self, parts: list[_LearnedTerm], sizes: list[int], dtype: torch.dtype) -> None:
+        super().__init__()
+        self.parts = torch.nn.ModuleList(parts)
+        self.shares: torch.Tensor
+        self.register_buffer("shares", torch.tensor(sizes, dtype=dtype) / sum(sizes))
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """(B,) mean normalised value over all members."""
+        return self.shares @ torch.stack([part(states) for part in self.parts])
 
 
 class RewardCost(torch.nn.Module):
@@ -386,11 +402,17 @@ class RewardCost(torch.nn.Module):
         assert term.path is not None
         paths = [term.path] if term.kind == "feature" else ensemble_members(term.path)
         members = [load_feature(p) for p in paths]
-        columns = members[0].columns
+        shapes: dict[str, list[LoadedFeature]] = {}  # members that read the same columns with one architecture
         for member in members:
-            if member.columns != columns or member.document["architecture"] != members[0].document["architecture"]:
-                msg = f"{where}: ensemble member {member.path} reads other columns or has another architecture"
-                raise ArtefactError(msg)
+            shapes.setdefault(json.dumps([member.columns, member.document["architecture"]]), []).append(member)
+        parts = [self._learned_part(group, term, where, dtype) for group in shapes.values()]
+        module = parts[0] if len(parts) == 1 else _MixedEnsemble(parts, [len(g) for g in shapes.values()], dtype)
+        self.learned.append(module)
+        return module
+
+    def _learned_part(self, members: list[LoadedFeature], term: Term, where: str, dtype: torch.dtype) -> _LearnedTerm:
+        """Members sharing columns and architecture, batched; refused if the scene's states lack their columns."""
+        columns = members[0].columns
         missing = self.layout.missing(columns)
         if missing:
             derived = StateLayout.from_json(members[0].document["layout"]).derived  # the feature's own layout
@@ -402,9 +424,7 @@ class RewardCost(torch.nn.Module):
                 f"(objects: {', '.join(self.layout.objects) or 'none'})"
             )
             raise ArtefactError(msg)
-        module = _LearnedTerm(members, self.layout.picker(columns), dtype)
-        self.learned.append(module)
-        return module
+        return _LearnedTerm(members, self.layout.picker(columns), dtype)
 
     def _irl(self, term: Term, dtype: torch.dtype) -> torch.nn.Module:
         from ferlctl.reward.irl import IrlCost, load_irl

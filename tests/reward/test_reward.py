@@ -129,3 +129,19 @@ def test_bad_rewards_fail_with_one_line_naming_the_problem(features: tuple[Path,
         build_cost(make_reward([make_term(str(single), 1)]), layout)
     for err in (UsageError, ArtefactError):
         assert "--" not in str(err)
+
+
+def test_an_ensemble_whose_members_chose_different_subspaces_is_the_mean_of_all(tmp_path: Path) -> None:
+    ensemble = tmp_path / "mixed"
+    chosen = {0: ("positions",), 1: ("ee_position",), 2: ("positions",)}  # as selection may choose per seed
+    for seed, subspace in chosen.items():
+        make_feature(ensemble / f"seed-{seed}", seed, subspace=subspace)
+    states, layout = random_states(load_scene(LAPTOP_SCENE).objects)
+    cost = build_cost(make_reward([make_term(str(ensemble), 3, name="mixed")]), layout, dtype=torch.float64)
+    members = [load_feature(ensemble / f"seed-{s}") for s in chosen]
+    assert len({tuple(m.columns) for m in members}) == 2
+    values = [m.module(states[:, [layout.columns.index(c) for c in m.columns]]).double() for m in members]
+    torch.testing.assert_close(cost(states), 3 * sum(values) / 3, rtol=1e-5, atol=1e-4)
+    states.requires_grad_(True)
+    cost(states).sum().backward()  # differentiable in the states, for the planner
+    assert states.grad is not None and bool(states.grad.abs().sum() > 0)
