@@ -30,8 +30,9 @@ from ferlctl.evaluate.metrics import score_feature
 from ferlctl.evaluate.testset import make_testset
 from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, select_subspaces, write_features
 from ferlctl.features.learn import choose_traces
+from ferlctl.features.options import DEFAULT_CANDIDATES
 from ferlctl.features.tuples import build_tuples
-from ferlctl.groundtruth import SUBSPACE_OF, evaluate_gt
+from ferlctl.groundtruth import SUBSPACE_OF, evaluate_gt, in_subspace
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.states import read_states
 
@@ -47,6 +48,7 @@ CLI = [sys.executable, "-m", "ferlctl"]
 WRAPPED = [sys.executable, "-m", "benchmarks.critical_path"]
 BASELINE = "plain PyTorch loop (DataLoader + Adam), same tuples"
 PAPER_PICKS = "paper, 36-D study (reported)"
+PAPER_CANDIDATES: tuple[tuple[str, ...], ...] = (("positions",), ("ee_rotation",))
 PAPER_MSE = "paper, authors' code (reported, unclipped)"
 
 
@@ -123,14 +125,20 @@ def _mse_norms(data: StatesData, options: LearnOptions, gt: str, tmp: Path) -> d
 
 
 def _quality(datasets: dict[str, StatesData], tmp: Path) -> list[Row]:
-    """Subspace picks (both selection settings) and MSE_norm with the known subspace, unclipped and clipped."""
+    """Subspace picks (the paper's two candidates, then the defaults; both selection settings) and MSE_norm with
+    the known subspace, unclipped and clipped. A pick is right when it is of the ground truth's subspace."""
     rows = []
-    for folds, label in ((1, "the paper's single split"), (2, "both halves held out in turn (default)")):
+    settings = (
+        (PAPER_CANDIDATES, 1, "the paper's 2 candidates, its single split"),
+        (PAPER_CANDIDATES, 2, "the paper's 2 candidates, both halves held out in turn"),
+        (DEFAULT_CANDIDATES, 2, "the default candidates and folds"),
+    )
+    for candidates, folds, label in settings:
         right = 0
         for name, data in datasets.items():
-            options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds)
+            options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds, candidates=candidates)
             picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
-            right += sum(p.chosen == SUBSPACE_OF[FEATURES[name][0]] for p in picks)
+            right += sum(in_subspace(p.chosen, SUBSPACE_OF[FEATURES[name][0]]) for p in picks)
         figure = f"subspace selection picks the ground truth's, 4 features x 10 seeds, {label}"
         rows.append(Row("learning", figure, 100 * right / 40, "%", PAPER_PICKS, 85.0, higher_is_better=True))
     for name, data in datasets.items():
