@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import html
 import json
-import os
 from pathlib import Path
 
 
@@ -88,9 +87,11 @@ def main() -> None:
         "on these numbers and reported whichever way they come out.</p>"
         "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>\n"
     )
-    for path, text in ((a.output, page), (str(Path(a.output).with_suffix(".md")), "\n".join(md) + "\n")):
-        Path(path + ".tmp").write_text(text)
-        os.replace(path + ".tmp", path)
+    from ferlctl.artefacts import atomic_path  # the index is an output like any other: written whole or not at all
+
+    for path, text in ((Path(a.output), page), (Path(a.output).with_suffix(".md"), "\n".join(md) + "\n")):
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
     print(f"index: {a.output}")
 
 

@@ -144,4 +144,5 @@ def test_an_ensemble_whose_members_chose_different_subspaces_is_the_mean_of_all(
     torch.testing.assert_close(cost(states), 3 * sum(values) / 3, rtol=1e-5, atol=1e-4)
     states.requires_grad_(True)
     cost(states).sum().backward()  # differentiable in the states, for the planner
-    assert states.grad is not None and bool(states.grad.abs().sum() > 0)
+    assert states.grad is not None
+    assert bool(states.grad.abs().sum() > 0)
