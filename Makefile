@@ -34,7 +34,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 experiments: $(STAMP)
-	$(MAKE) -f examples/experiments.mk $(filter-out experiments,$(MAKECMDGOALS))
+	$(MAKE) $(batch_jobs) -f examples/experiments.mk $(filter-out experiments,$(MAKECMDGOALS))
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
@@ -43,14 +43,18 @@ clean:
 	rm -rf build
 
 # Batches (experiments/README.md). Variables on the command line (RUNS, SEEDS, TRACES, EPOCHS,
-# CONFIG, LAUNCH, ...) and -j reach experiments/paper.mk.
+# CONFIG, LAUNCH, ...) and -j reach experiments/paper.mk. Without -j they run BATCH_JOBS trainings
+# at a time, one torch thread each (one per core: 1.3x faster here than one run of two worker
+# processes at a time), each run's output shown when it ends.
 PAPER_MK := experiments/paper.mk
+BATCH_JOBS ?= $(shell nproc 2>/dev/null || echo 1)
+batch_jobs = $(if $(filter -j%,$(MAKEFLAGS)),,-j$(BATCH_JOBS) --output-sync=target)
 .PHONY: paper-features paper-rewards paper-list-targets slurm-up slurm-down slurm-array
 paper-features: $(STAMP)
-	$(MAKE) -f $(PAPER_MK) paper-features
+	$(MAKE) $(batch_jobs) -f $(PAPER_MK) paper-features
 
 paper-rewards: $(STAMP)
-	$(MAKE) -f $(PAPER_MK) paper-rewards
+	$(MAKE) $(batch_jobs) -f $(PAPER_MK) paper-rewards
 
 paper-list-targets:
 	@$(MAKE) -s --no-print-directory -f $(PAPER_MK) list-targets

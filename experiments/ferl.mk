@@ -8,7 +8,8 @@
 #   <study>/ratings.csv          ferlctl rate            (studies with <study>.rate: simulated 0-10 ratings)
 #   <study>/testset.parquet      ferlctl testset         <- scene, testset.params
 #   <study>/subspace.json        ferlctl select-subspace (all traces; used by the 1-trace runs)
-#   <study>/traces-N/seed-S/     ferlctl learn-feature   <- states, learn.params (N, S in the path)
+#   <study>/traces-N/seed-S/     ferlctl learn-feature   <- states, learn.params (N, S in the path);
+#                                GRAIN=ensemble: one run per N trains all seeds, GRAIN=seed one per seed
 #   <study>/report/              ferlctl evaluate of every N x seed <- features, testset, report.params
 #   <study>/subspace-tally.json  how often automatic selection chose the ground truth's subspace
 #   index.html, index.md         one page linking the per-study reports
@@ -41,6 +42,10 @@ TESTSET_SEED ?= 0
 EVALUATE_ARGS ?=
 # torch threads per learn-feature: empty = 1 under make -jN (N > 1), else ferlctl's default
 THREADS ?=
+# ensemble: one learn-feature per study and N trains all its seeds in one process (stacked members,
+# same numbers as one run per seed, about 2x less time on a few cores); seed: one run per N and seed,
+# the unit for a cluster (make -j 64 LAUNCH=srun ..., job arrays). A study with one seed is per seed.
+GRAIN ?= ensemble
 DATA ?= ../shared/data/ferl
 
 _here := $(dir $(lastword $(MAKEFILE_LIST)))
@@ -83,20 +88,42 @@ seeds_of = $(call expand_seeds,$(or $($1.seeds),$(SEEDS)))
 ratings_of = $(or $($1.ratings),$(if $($1.rate),$(RUNS)/$1/ratings.csv))
 ratings_arg = $(if $(call ratings_of,$1),--ratings $(call ratings_of,$1))
 features_of = $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(RUNS)/$1/traces-$n/seed-$s/feature.json))
+grain = $(if $(and $(filter ensemble,$(GRAIN)),$(word 2,$(call seeds_of,$1))),ensemble,seed)
+# one target per learn-feature run (per N, or per N and seed): the units of make -j and of a job array
+run_targets_of = $(if $(filter ensemble,$(call grain,$1)),$(foreach n,$(call traces_of,$1),$(RUNS)/$1/traces-$n/seed-$(firstword \
+  $(call seeds_of,$1))/feature.json),$(call features_of,$1))
 feature_targets := $(foreach st,$(STUDIES),$(call features_of,$(st)))
+run_targets := $(foreach st,$(STUDIES),$(call run_targets_of,$(st)))
 report_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/report/report.json)
 prepare_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/states.parquet $(RUNS)/$(st)/testset.parquet $(call ratings_of,$(st)) \
   $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$(call traces_of,$(st)))),$(RUNS)/$(st)/subspace.json))
 
 # ---- per study rules ------------------------------------------------------------------------
-# $1 study, $2 N, $3 seed
-define feature_rule
-$(RUNS)/$1/traces-$2/seed-$3/feature.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params $(call ratings_of,$1) \
+# $1 study, $2 N, $3 seeds (0,1,2), $4 output folder: the targets' prerequisites and recipe
+define learn_recipe
+$(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params $(call ratings_of,$1) \
   $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$2)),$(RUNS)/$1/subspace.json)
 	$$(LAUNCH) $$(FERLCTL) learn-feature $(RUNS)/$1/states.parquet --traces $2 --seeds $3 $(call ratings_arg,$1) \
 	  $(if $(filter auto,$(SUBSPACE)),$(if $(filter 1,$2),--subspace-from $(RUNS)/$1/subspace.json,--subspace auto),--subspace $(SUBSPACE)) \
-	  --epochs $(EPOCHS) $(LEARN_ARGS) $$(threads_arg) -o $$(@D)
+	  --epochs $(EPOCHS) $(LEARN_ARGS) $$(threads_arg) -o $4
 endef
+
+# $1 study, $2 N, $3 seed
+define feature_rule
+$(RUNS)/$1/traces-$2/seed-$3/feature.json: $(call learn_recipe,$1,$2,$3,$(RUNS)/$1/traces-$2/seed-$3)
+endef
+
+# $1 study, $2 N: all seeds in one run, written as traces-N/seed-S (an ensemble folder). The first seed's
+# feature.json (written first) is the run's target, the others follow it; a missing one forces the run.
+# (Not a grouped target `&:`: make 4.3's dry run would then not list what depends on the other seeds.)
+define ensemble_rule
+$(RUNS)/$1/traces-$2/seed-$(firstword $(call seeds_of,$1))/feature.json: \
+  $(if $(filter-out $(wildcard $(call ensemble_files,$1,$2)),$(call ensemble_files,$1,$2)),_ferl_force) \
+  $(call learn_recipe,$1,$2,$(subst $(space),$(comma),$(call seeds_of,$1)),$(RUNS)/$1/traces-$2)
+$(wordlist 2,$(words $(call seeds_of,$1)),$(call ensemble_files,$1,$2)): \
+  $(RUNS)/$1/traces-$2/seed-$(firstword $(call seeds_of,$1))/feature.json ;
+endef
+ensemble_files = $(foreach s,$(call seeds_of,$1),$(RUNS)/$1/traces-$2/seed-$s/feature.json)
 
 define study_rules
 $(if $($1.recording),,$(call stamp,$(RUNS)/$1/simulate.params,gt=$(call gt_of,$1) scene=$($1.scene) args=$(or $($1.simulate),-n 20 --seed 0)))
@@ -127,7 +154,8 @@ $(RUNS)/$1/testset.parquet: $($1.scene) $(RUNS)/$1/testset.params
 $(RUNS)/$1/subspace.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/select.params $(call ratings_of,$1)
 	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $(call ratings_arg,$1) $$(threads_arg) -o $$@
 
-$(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(eval $(call feature_rule,$1,$n,$s))))
+$(if $(filter ensemble,$(call grain,$1)),$(foreach n,$(call traces_of,$1),$(eval $(call ensemble_rule,$1,$n))),\
+  $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(eval $(call feature_rule,$1,$n,$s)))))
 
 $(RUNS)/$1/report/report.json: $(call features_of,$1) $(RUNS)/$1/testset.parquet $(RUNS)/$1/report.params
 	$$(LAUNCH) $$(FERLCTL) evaluate $(patsubst %/feature.json,%,$(call features_of,$1)) \
@@ -168,8 +196,8 @@ $(eval $(forced_stamps))
 features: $(feature_targets)
 reports: $(report_targets)
 prepare: $(prepare_targets)
-# one per-run target per line: the units of a job array (prepare them first: scripts/slurm-array.sh)
+# one target per learn-feature run per line: the units of a job array (prepare them first: scripts/slurm-array.sh)
 list-targets:
-	@printf '%s\n' $(feature_targets)
+	@printf '%s\n' $(run_targets)
 list-prepare:
 	@printf '%s\n' $(prepare_targets)

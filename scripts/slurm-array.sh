@@ -4,7 +4,8 @@
 #   scripts/slurm-array.sh [-f MAKEFILE] [-o DIR] [--final GOAL] [--submit] [--sbatch "ARGS"] [VAR=value ...]
 #
 # MAKEFILE defaults to experiments/paper.mk, DIR to runs/slurm, GOAL to paper-features; VAR=value
-# are make variables (RUNS=, SEEDS=, CONFIG=, ...) given to every make. It writes into DIR:
+# are make variables (RUNS=, SEEDS=, CONFIG=, ...) given to every make (GRAIN=seed unless given:
+# one seed per array task). It writes into DIR:
 #   targets.txt     `make list-targets`: one per-run target (learn-feature run) per line
 #   prepare.sbatch  make prepare      (ingest, states, test sets, subspace selection: shared inputs)
 #   array.sbatch    --array=0-(n-1): task i runs `make <line i+1 of targets.txt>`
@@ -24,6 +25,8 @@ while [ $# -gt 0 ]; do
     *) echo "slurm-array: unexpected argument $1" >&2; exit 2;;
   esac
 done
+# an array task has one CPU: one seed per task unless GRAIN= is given
+case " ${VARS[*]:-} " in *" GRAIN="*) ;; *) VARS=(GRAIN=seed "${VARS[@]}");; esac
 unset MAKEFLAGS MFLAGS MAKELEVEL
 MAKE_BIN=${MAKE:-make}
 mkdir -p "$OUT/logs"

@@ -64,7 +64,7 @@ def write_ratings(path: Path, ratings: list[Rating], provenance: dict[str, Any])
     """The ratings CSV, atomically, its provenance on the first (comment) line."""
 
     def cell(value: float | None) -> str:
-        return "" if value is None else f"{value:g}"
+        return "" if value is None else f"{value + 0.0:g}"  # + 0.0: a rounded -0.0 is written 0
 
     with atomic_path(path) as tmp, tmp.open("w", newline="") as handle:
         handle.write(MARK + json.dumps({"scale": SCALE, "provenance": provenance}, sort_keys=True) + "\n")

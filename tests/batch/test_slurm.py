@@ -73,6 +73,7 @@ def test_srun_and_array_equal_local(slurm, tmp_path):
         "SUBSPACE=positions",
         "TESTSET_N=200",
         "THREADS=1",
+        "GRAIN=seed",
     ]
     local = tmp_path / "local"
     make(*common, f"RUNS={local}", "laptop")

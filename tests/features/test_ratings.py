@@ -36,8 +36,9 @@ def test_the_simulated_rater_reads_the_ground_truth_at_both_ends(tmp_path: Path)
     assert ratings == [Rating(0, 0.0, 10.0), Rating(1, 6.0, 8.0)]  # 0.55 rounds to 6 (half to even: 5.5 -> 6)
     assert ratings[1].labels == (0.6, 0.8)
     path = tmp_path / "r.csv"
-    write_ratings(path, [*ratings, Rating(2, None, 3.0)], {"stage": "test"})
-    assert read_ratings(path) == [*ratings, Rating(2, None, 3.0)]
+    write_ratings(path, [*ratings, Rating(2, None, 3.0), Rating(3, -0.0, 1.0)], {"stage": "test"})
+    assert read_ratings(path) == [*ratings, Rating(2, None, 3.0), Rating(3, 0.0, 1.0)]
+    assert "\n3,0,1\n" in path.read_text()
 
 
 @pytest.mark.parametrize(
