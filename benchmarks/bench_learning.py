@@ -13,7 +13,9 @@ beside the paper's figures (reported there, not measured here).
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -84,6 +86,34 @@ def _plain(data: StatesData, seed: int, options: LearnOptions, epochs: int) -> f
     return seconds_per_epoch(x, tuples, options.config, epochs, seed) * options.config.epochs
 
 
+def _matmul_rate(members: int, units: int) -> float:
+    """FLOP/s of one core on the training's largest kernel: ``members`` stacked (2B x units) @ (units x units)."""
+    rows = 64  # a batch of 32 tuples is 64 states
+    a, b = torch.randn(members, rows, units), torch.randn(members, units, units)
+    best = math.inf
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(200):
+            torch.bmm(a, b)
+        best = min(best, (time.perf_counter() - start) / 200)
+    return 2 * members * rows * units * units / best
+
+
+def _floor(inputs: int, tuples: list[int], options: LearnOptions) -> tuple[float, float, float]:
+    """(seconds, FLOP, FLOP/s per core): the ensemble's multiply-adds at this machine's matmul rate on every core.
+
+    Per member and step of 2B rows: forward and weight gradients of every layer, and the input gradient
+    of every layer but the first.
+    """
+    config, rows = options.config, 2 * options.config.batch
+    widths = [inputs] + [config.units] * config.layers + [1]
+    layer = [fan_in * fan_out for fan_in, fan_out in itertools.pairwise(widths)]
+    per_step = 2 * rows * (2 * sum(layer) + sum(layer[1:]))
+    flop = sum(math.ceil(n / config.batch) for n in tuples) * config.epochs * per_step
+    rate = _matmul_rate(len(tuples), config.units)
+    return flop / (rate * runtime.cores()), flop, rate
+
+
 def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     """Laptop at 10 traces: one feature's training, whole processes for one feature and the 10-seed ensemble."""
     options = LearnOptions(subspace=["positions"], traces=10, seeds=(0,))
@@ -98,6 +128,12 @@ def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     rows.append(Row("learning", figure, one["critical"], "s", BASELINE, plain_one, f"wall {one['wall']:.1f} s"))
     ensemble = LearnOptions(subspace=["positions"], traces=10, seeds=tuple(range(10)))
     plain_ten = sum(_plain(laptop, seed, ensemble, 1) for seed in ensemble.seeds)
+    _, x = laptop.columns(["positions"])
+    counts = [len(build_tuples(laptop.specs(choose_traces(laptop, ensemble, s)), laptop.order)) for s in ensemble.seeds]
+    seconds, flop, rate = _floor(x.shape[1], counts, ensemble)
+    figure = "learn-feature laptop, 10 seeds x 10 traces, positions: the training's arithmetic alone, every core busy"
+    note = f"{flop / 1e9:.0f} GFLOP at this machine's matmul rate, {rate / 1e9:.1f} GFLOP/s per core x {runtime.cores()}"
+    rows.append(Row("learning", figure, seconds, "s", note=note))
     base = "plain loop, the 10 members in turn"
     for label, extra in (("a worker per core (default)", ()), ("one process, --jobs 1", ("--jobs", 1))):
         run = _process("learn-feature", states, "--traces", 10, "--seeds", "0-9", *extra, "-o", tmp / "ten", "--force")
