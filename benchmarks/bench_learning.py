@@ -132,7 +132,7 @@ def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     counts = [len(build_tuples(laptop.specs(choose_traces(laptop, ensemble, s)), laptop.order)) for s in ensemble.seeds]
     seconds, flop, rate = _floor(x.shape[1], counts, ensemble)
     figure = "learn-feature laptop, 10 seeds x 10 traces, positions: the training's arithmetic alone, every core busy"
-    note = f"{flop / 1e9:.0f} GFLOP at this machine's matmul rate, {rate / 1e9:.1f} GFLOP/s per core x {runtime.cores()}"
+    note = f"{flop / 1e9:.0f} GFLOP at the matmul rate here, {rate / 1e9:.1f} GFLOP/s per core x {runtime.cores()}"
     rows.append(Row("learning", figure, seconds, "s", note=note))
     base = "plain loop, the 10 members in turn"
     for label, extra in (("a worker per core (default)", ()), ("one process, --jobs 1", ("--jobs", 1))):

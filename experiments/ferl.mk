@@ -20,7 +20,9 @@
 #
 # A study is a name in STUDIES with variables <study>.gt, <study>.recording (empty: simulated),
 # <study>.scene and optionally <study>.ingest (extra ingest options, e.g. --topic, --segments),
-# <study>.simulate (simulate options), <study>.traces, <study>.seeds, <study>.note, and for start/end
+# <study>.simulate (simulate options), <study>.traces, <study>.seeds, <study>.note, <study>.subspace
+# (instead of SUBSPACE), <study>.select (selection options for learn-feature and select-subspace, e.g.
+# --candidates positions,ee_rotation --selection-folds 1), <study>.learn (more learn-feature options), and for start/end
 # ratings either <study>.ratings (a ratings CSV of the lab's) or <study>.rate = yes (the simulated rater:
 # ferlctl rate --gt <gt>), both passed to learn-feature and select-subspace as --ratings.
 # CONFIG=lab.mk is included after the defaults and may redefine all of them (see README.md).
@@ -87,6 +89,8 @@ traces_of = $(or $($1.traces),$(TRACES))
 seeds_of = $(call expand_seeds,$(or $($1.seeds),$(SEEDS)))
 ratings_of = $(or $($1.ratings),$(if $($1.rate),$(RUNS)/$1/ratings.csv))
 ratings_arg = $(if $(call ratings_of,$1),--ratings $(call ratings_of,$1))
+subspace_of = $(or $($1.subspace),$(SUBSPACE))
+auto_of = $(filter auto,$(call subspace_of,$1))
 features_of = $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(RUNS)/$1/traces-$n/seed-$s/feature.json))
 grain = $(if $(and $(filter ensemble,$(GRAIN)),$(word 2,$(call seeds_of,$1))),ensemble,seed)
 # one target per learn-feature run (per N, or per N and seed): the units of make -j and of a job array
@@ -96,16 +100,16 @@ feature_targets := $(foreach st,$(STUDIES),$(call features_of,$(st)))
 run_targets := $(foreach st,$(STUDIES),$(call run_targets_of,$(st)))
 report_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/report/report.json)
 prepare_targets := $(foreach st,$(STUDIES),$(RUNS)/$(st)/states.parquet $(RUNS)/$(st)/testset.parquet $(call ratings_of,$(st)) \
-  $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$(call traces_of,$(st)))),$(RUNS)/$(st)/subspace.json))
+  $(if $(and $(call auto_of,$(st)),$(filter 1,$(call traces_of,$(st)))),$(RUNS)/$(st)/subspace.json))
 
 # ---- per study rules ------------------------------------------------------------------------
 # $1 study, $2 N, $3 seeds (0,1,2), $4 output folder: the targets' prerequisites and recipe
 define learn_recipe
 $(RUNS)/$1/states.parquet $(RUNS)/$1/learn.params $(call ratings_of,$1) \
-  $(if $(and $(filter auto,$(SUBSPACE)),$(filter 1,$2)),$(RUNS)/$1/subspace.json)
+  $(if $(and $(call auto_of,$1),$(filter 1,$2)),$(RUNS)/$1/subspace.json)
 	$$(LAUNCH) $$(FERLCTL) learn-feature $(RUNS)/$1/states.parquet --traces $2 --seeds $3 $(call ratings_arg,$1) \
-	  $(if $(filter auto,$(SUBSPACE)),$(if $(filter 1,$2),--subspace-from $(RUNS)/$1/subspace.json,--subspace auto),--subspace $(SUBSPACE)) \
-	  --epochs $(EPOCHS) $(LEARN_ARGS) $$(threads_arg) -o $4
+	  $(if $(call auto_of,$1),$(if $(filter 1,$2),--subspace-from $(RUNS)/$1/subspace.json,--subspace auto $($1.select)),--subspace $(call subspace_of,$1)) \
+	  --epochs $(EPOCHS) $(LEARN_ARGS) $($1.learn) $$(threads_arg) -o $4
 endef
 
 # $1 study, $2 N, $3 seed
@@ -130,8 +134,9 @@ $(if $($1.recording),,$(call stamp,$(RUNS)/$1/simulate.params,gt=$(call gt_of,$1
 $(call stamp,$(RUNS)/$1/ingest.params,recording=$(call recording_of,$1) scene=$($1.scene) args=$($1.ingest))
 $(if $($1.rate),$(call stamp,$(RUNS)/$1/rate.params,gt=$(call gt_of,$1)))
 $(call stamp,$(RUNS)/$1/testset.params,scene=$($1.scene) n=$(TESTSET_N) seed=$(TESTSET_SEED))
-$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) args=$(LEARN_ARGS) ratings=$(call ratings_of,$1))
-$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(SUBSPACE) args=$(LEARN_ARGS) ratings=$(call ratings_of,$1))
+$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) select=$($1.select) ratings=$(call ratings_of,$1))
+$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(call subspace_of,$1) select=$($1.select) \
+  args=$(LEARN_ARGS) $($1.learn) ratings=$(call ratings_of,$1))
 $(call stamp,$(RUNS)/$1/report.params,gt=$(call gt_of,$1) traces=$(call traces_of,$1) seeds=$(call seeds_of,$1) args=$(EVALUATE_ARGS))
 
 $(RUNS)/$1/simulated.mcap: $($1.scene) $(RUNS)/$1/simulate.params
@@ -152,7 +157,7 @@ $(RUNS)/$1/testset.parquet: $($1.scene) $(RUNS)/$1/testset.params
 
 # one trace cannot be split for held-out selection: select once on all traces, reuse it
 $(RUNS)/$1/subspace.json: $(RUNS)/$1/states.parquet $(RUNS)/$1/select.params $(call ratings_of,$1)
-	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $(call ratings_arg,$1) $$(threads_arg) -o $$@
+	$$(LAUNCH) $$(FERLCTL) select-subspace $$< --seeds $(SELECT_SEEDS) $(call ratings_arg,$1) $($1.select) $$(threads_arg) -o $$@
 
 $(if $(filter ensemble,$(call grain,$1)),$(foreach n,$(call traces_of,$1),$(eval $(call ensemble_rule,$1,$n))),\
   $(foreach n,$(call traces_of,$1),$(foreach s,$(call seeds_of,$1),$(eval $(call feature_rule,$1,$n,$s)))))

@@ -35,11 +35,42 @@ table.scene ?= $(SCENES)/laptop.yaml
 table.simulate ?= -n 20 --seed 0
 table.note ?= simulated traces (ferlctl simulate traces --gt table)
 
+# The appendix's 36-D study (Fig. "36D"): the features on positions + EE rotation (27 + 9 columns),
+# without the subspace heuristic (one network on all 36) and with it (the paper's: 10 epochs on half
+# the traces per candidate, positions or ee_rotation, the lower held-out loss wins; single split). The
+# trace check is off, as in the paper. Its studies are <feature>_36d and <feature>_36d_heuristic in
+# $(RUNS)/appendix-36d/ (index.html there); PAPER_36D=no leaves it out of paper-features.
+APPENDIX ?= laptop coffee proxemics between_objects table
+PAPER_36D ?= yes
+define appendix_study
+$1_36d.gt ?= $(or $($1.gt),$1)
+$1_36d.recording ?= $($1.recording)
+$1_36d.scene ?= $($1.scene)
+$1_36d.simulate ?= $($1.simulate)
+$1_36d.subspace ?= positions+ee_rotation
+$1_36d.learn ?= --contradicting off
+$1_36d.note ?= 36-D (positions + ee_rotation), without the subspace heuristic
+$1_36d_heuristic.gt ?= $(or $($1.gt),$1)
+$1_36d_heuristic.recording ?= $($1.recording)
+$1_36d_heuristic.scene ?= $($1.scene)
+$1_36d_heuristic.simulate ?= $($1.simulate)
+$1_36d_heuristic.subspace ?= auto
+$1_36d_heuristic.select ?= --candidates positions,ee_rotation --selection-folds 1
+$1_36d_heuristic.learn ?= --contradicting off
+$1_36d_heuristic.note ?= 36-D with the subspace heuristic of the paper: positions or ee_rotation, one held-out half
+endef
+$(foreach f,$(APPENDIX),$(eval $(call appendix_study,$f)))
+appendix_studies := $(foreach f,$(APPENDIX),$f_36d $f_36d_heuristic)
+
 include $(_paper_dir)ferl.mk
 include $(_paper_dir)rewards.mk
 
 .DEFAULT_GOAL := paper-features
-.PHONY: paper-features paper-rewards
-paper-features: $(RUNS)/index.html
+.PHONY: paper-features paper-rewards paper-36d
+paper-features: $(RUNS)/index.html $(if $(filter yes,$(PAPER_36D)),paper-36d)
+# the appendix study as a batch of its own (the same rules, its own folder and index)
+paper-36d:
+	+$(MAKE) --no-print-directory -f $(firstword $(MAKEFILE_LIST)) STUDIES="$(appendix_studies)" PAPER_36D=no \
+	  RUNS=$(RUNS)/appendix-36d $(RUNS)/appendix-36d/index.html
 # the reward comparison: 3 tasks x FERL / ME-IRL x N = 1..10 x 10 seeds (experiments/rewards.mk)
 paper-rewards: $(RUNS)/rewards/index.html
