@@ -49,6 +49,8 @@ THREADS ?=
 # the unit for a cluster (make -j 64 LAUNCH=srun ..., job arrays). A study with one seed is per seed.
 GRAIN ?= ensemble
 DATA ?= ../shared/data/ferl
+# related pages listed under the index's table, as words text_with_underscores|href
+INDEX_LINKS ?=
 
 _here := $(dir $(lastword $(MAKEFILE_LIST)))
 SCRIPTS ?= $(_here)../scripts
@@ -134,8 +136,9 @@ $(if $($1.recording),,$(call stamp,$(RUNS)/$1/simulate.params,gt=$(call gt_of,$1
 $(call stamp,$(RUNS)/$1/ingest.params,recording=$(call recording_of,$1) scene=$($1.scene) args=$($1.ingest))
 $(if $($1.rate),$(call stamp,$(RUNS)/$1/rate.params,gt=$(call gt_of,$1)))
 $(call stamp,$(RUNS)/$1/testset.params,scene=$($1.scene) n=$(TESTSET_N) seed=$(TESTSET_SEED))
-$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) select=$($1.select) ratings=$(call ratings_of,$1))
-$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(call subspace_of,$1) select=$($1.select) \
+$(call stamp,$(RUNS)/$1/select.params,seeds=$(SELECT_SEEDS) $(if $($1.select),select=$($1.select)) args=$(LEARN_ARGS) \
+  ratings=$(call ratings_of,$1))
+$(call stamp,$(RUNS)/$1/learn.params,epochs=$(EPOCHS) subspace=$(call subspace_of,$1) $(if $($1.select),select=$($1.select)) \
   args=$(LEARN_ARGS) $($1.learn) ratings=$(call ratings_of,$1))
 $(call stamp,$(RUNS)/$1/report.params,gt=$(call gt_of,$1) traces=$(call traces_of,$1) seeds=$(call seeds_of,$1) args=$(EVALUATE_ARGS))
 
@@ -182,7 +185,8 @@ $(call stamp,$(RUNS)/index.params,$(foreach st,$(STUDIES),$(st):$(call gt_of,$(s
 $(RUNS)/index.html: $(report_targets) $(foreach st,$(STUDIES),$(RUNS)/$(st)/subspace-tally.json) \
   $(RUNS)/index.params $(SCRIPTS)/paper_index.py
 	$(PYTHON) $(SCRIPTS)/paper_index.py --runs $(RUNS) \
-	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$($(st).note)') -o $@
+	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$($(st).note)') \
+	  $(foreach link,$(INDEX_LINKS),--link '$(subst _, ,$(link))') -o $@
 
 # under make -n, a stamp that would change is a forced target; files that add stamps after this one
 # (experiments/rewards.mk) end with $(eval $(forced_stamps)) too

@@ -61,6 +61,7 @@ $1_36d_heuristic.note ?= 36-D with the subspace heuristic of the paper: position
 endef
 $(foreach f,$(APPENDIX),$(eval $(call appendix_study,$f)))
 appendix_studies := $(foreach f,$(APPENDIX),$f_36d $f_36d_heuristic)
+INDEX_LINKS ?= $(if $(filter yes,$(PAPER_36D)),The_appendix_36-D_study_with_and_without_the_subspace_heuristic|appendix-36d/index.html)
 
 include $(_paper_dir)ferl.mk
 include $(_paper_dir)rewards.mk

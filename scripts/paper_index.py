@@ -13,6 +13,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", required=True)
     ap.add_argument("--study", action="append", default=[], help="name|gt|recording|note")
+    ap.add_argument("--link", action="append", default=[], help="text|href: a related page, listed under the table")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
     runs = Path(a.runs)
@@ -21,6 +22,7 @@ def main() -> None:
         "| selection chose truth | note |"
     )
     rows, md = [], ["# FERL feature study", "", head, "| --- | --- | --- | --- | --- | --- | --- |"]
+    picked = {"correct": 0, "selected": 0}
     for spec in a.study:
         name, gt, recording, note = [*spec.split("|", 3), "", "", ""][:4]
         rep = json.loads((runs / name / "report" / "report.json").read_text())
@@ -38,6 +40,7 @@ def main() -> None:
             t = json.loads(tally_file.read_text())
             if t["selected"]:
                 sel = f"{t['correct']} of {t['selected']} (holding {t['truth_subspace']})"
+                picked = {k: picked[k] + t[k] for k in picked}
         rows.append(
             f"<tr><td><a href='{html.escape(name)}/report/report.html'>{html.escape(name)}</a></td>"
             f"<td>{html.escape(gt)}</td><td>{html.escape(recording)}</td><td>{html.escape(labels)}</td>"
@@ -45,6 +48,12 @@ def main() -> None:
             f"<td>{html.escape(sel)}</td><td>{html.escape(note)}</td></tr>"
         )
         md.append(f"| [{name}]({name}/report/report.html) | {gt} | {recording} | {labels} | {curve} | {sel} | {note} |")
+    after = []
+    if picked["selected"]:
+        share = 100 * picked["correct"] / picked["selected"]
+        after.append(f"Selection over all studies: {picked['correct']} of {picked['selected']} runs ({share:.0f} %).")
+    links = [link.split("|", 1) for link in a.link]
+    md += ["", *after, *(f"- [{text}]({href})" for text, href in links)]
     page = (
         "<!doctype html><meta charset='utf-8'><title>FERL feature study</title>"
         "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:4px;vertical-align:top}"
@@ -55,7 +64,11 @@ def main() -> None:
         "the ground truth reads "
         "(runs with one trace reuse a selection made on all traces).</p>"
         "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>start/end labels</th>"
-        "<th>MSE_norm by N</th><th>selection chose truth</th><th>note</th></tr>" + "".join(rows) + "</table>\n"
+        "<th>MSE_norm by N</th><th>selection chose truth</th><th>note</th></tr>"
+        + "".join(rows)
+        + "</table>\n"
+        + "".join(f"<p>{html.escape(line)}</p>" for line in after)
+        + "".join(f"<p><a href='{html.escape(href)}'>{html.escape(text)}</a></p>" for text, href in links)
     )
     from ferlctl.artefacts import atomic_path  # the index is an output like any other: written whole or not at all
 
