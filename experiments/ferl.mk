@@ -58,6 +58,7 @@ SCRIPTS ?= $(_here)../scripts
 ifneq ($(CONFIG),)
 include $(CONFIG)
 endif
+$(if $(filter-out ensemble seed,$(GRAIN)),$(error GRAIN=$(GRAIN): choose ensemble or seed))
 
 STUDIES ?=
 

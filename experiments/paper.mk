@@ -39,21 +39,23 @@ table.note ?= simulated traces (ferlctl simulate traces --gt table)
 # without the subspace heuristic (one network on all 36) and with it (the paper's: 10 epochs on half
 # the traces per candidate, positions or ee_rotation, the lower held-out loss wins; single split). The
 # trace check is off, as in the paper. Its studies are <feature>_36d and <feature>_36d_heuristic in
-# $(RUNS)/appendix-36d/ (index.html there); PAPER_36D=no leaves it out of paper-features.
+# $(RUNS)/appendix-36d/ (index.html there). It is part of paper-features unless PAPER_36D=no, or a
+# CONFIG (a lab's own studies) is given and does not set PAPER_36D = yes. The appendix studies read
+# their feature's variables when used, so a CONFIG that moves laptop.recording moves laptop_36d's too.
 APPENDIX ?= laptop coffee proxemics between_objects table
-PAPER_36D ?= yes
+PAPER_36D ?= $(if $(CONFIG),no,yes)
 define appendix_study
-$1_36d.gt ?= $(or $($1.gt),$1)
-$1_36d.recording ?= $($1.recording)
-$1_36d.scene ?= $($1.scene)
-$1_36d.simulate ?= $($1.simulate)
+$1_36d.gt ?= $$(or $$($1.gt),$1)
+$1_36d.recording ?= $$($1.recording)
+$1_36d.scene ?= $$($1.scene)
+$1_36d.simulate ?= $$($1.simulate)
 $1_36d.subspace ?= positions+ee_rotation
 $1_36d.learn ?= --contradicting off
 $1_36d.note ?= 36-D (positions + ee_rotation), without the subspace heuristic
-$1_36d_heuristic.gt ?= $(or $($1.gt),$1)
-$1_36d_heuristic.recording ?= $($1.recording)
-$1_36d_heuristic.scene ?= $($1.scene)
-$1_36d_heuristic.simulate ?= $($1.simulate)
+$1_36d_heuristic.gt ?= $$(or $$($1.gt),$1)
+$1_36d_heuristic.recording ?= $$($1.recording)
+$1_36d_heuristic.scene ?= $$($1.scene)
+$1_36d_heuristic.simulate ?= $$($1.simulate)
 $1_36d_heuristic.subspace ?= auto
 $1_36d_heuristic.select ?= --candidates positions,ee_rotation --selection-folds 1
 $1_36d_heuristic.learn ?= --contradicting off
@@ -68,10 +70,11 @@ include $(_paper_dir)rewards.mk
 
 .DEFAULT_GOAL := paper-features
 .PHONY: paper-features paper-rewards paper-36d
+$(if $(filter-out yes no,$(PAPER_36D)),$(error PAPER_36D=$(PAPER_36D): choose yes or no))
 paper-features: $(RUNS)/index.html $(if $(filter yes,$(PAPER_36D)),paper-36d)
 # the appendix study as a batch of its own (the same rules, its own folder and index)
 paper-36d:
-	+$(MAKE) --no-print-directory -f $(firstword $(MAKEFILE_LIST)) STUDIES="$(appendix_studies)" PAPER_36D=no \
+	+$(MAKE) --no-print-directory -f $(_paper_dir)paper.mk STUDIES="$(appendix_studies)" PAPER_36D=no \
 	  RUNS=$(RUNS)/appendix-36d $(RUNS)/appendix-36d/index.html
 # the reward comparison: 3 tasks x FERL / ME-IRL x N = 1..10 x 10 seeds (experiments/rewards.mk)
 paper-rewards: $(RUNS)/rewards/index.html

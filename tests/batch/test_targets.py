@@ -38,3 +38,19 @@ def test_list_targets_names_one_target_per_run(tmp_path: Path) -> None:
     assert make(*args, "SEEDS=4", "list-targets").split() == [
         f"{tmp_path}/table/traces-{n}/seed-4/feature.json" for n in (1, 2)
     ]
+
+
+def test_a_lab_config_runs_its_own_studies_only(tmp_path: Path) -> None:
+    config = tmp_path / "lab.mk"
+    config.write_text("STUDIES = sim\nsim.gt = table\nsim.recording =\nsim.scene = examples/scenes/laptop.yaml\n")
+    args = ["-n", "-f", "experiments/paper.mk", f"RUNS={tmp_path / 'runs'}", f"CONFIG={config}", "TRACES=2"]
+    out = make(*args, "paper-features")
+    assert _learn_lines(out, "sim")
+    assert "36d" not in out  # the appendix study runs on the paper's data, not a lab's
+    assert "table_36d/" in make(*args, "PAPER_36D=yes", "APPENDIX=table", "paper-features")
+
+
+def test_unknown_batch_settings_are_refused_in_one_line(tmp_path: Path) -> None:
+    args = ["-s", "-f", "experiments/paper.mk", f"RUNS={tmp_path}", "list-targets"]
+    assert "GRAIN=foo: choose ensemble or seed" in make(*args, "GRAIN=foo", check=False)
+    assert "PAPER_36D=maybe: choose yes or no" in make(*args, "PAPER_36D=maybe", check=False)
