@@ -52,6 +52,8 @@ def main() -> None:
     if picked["selected"]:
         share = 100 * picked["correct"] / picked["selected"]
         after.append(f"Selection over all studies: {picked['correct']} of {picked['selected']} runs ({share:.0f} %).")
+    if any("|" not in link for link in a.link):
+        ap.error("--link takes text|href (INDEX_LINKS: words text_with_underscores|href)")
     links = [link.split("|", 1) for link in a.link]
     md += ["", *after, *(f"- [{text}]({href})" for text, href in links)]
     page = (
