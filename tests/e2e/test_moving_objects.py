@@ -1,4 +1,8 @@
-"""The paper's "test laptop location": 10 simulated traces, the laptop moved in every one, tested where none had it."""
+"""The paper's "test laptop location": 10 simulated traces, the laptop moved in every one, tested where none had it.
+
+The teacher guides the hand (``--moves task``); learn-feature runs with its defaults, so automatic subspace
+selection has to find the laptop-relative candidate among the default ones.
+"""
 
 from __future__ import annotations
 
@@ -48,8 +52,11 @@ def test_a_relative_laptop_feature_generalises_to_an_unseen_laptop_position(tmp_
         laptops = {tuple(t["objects"]["laptop"]) for t in json.loads(_meta(states))}
         assert len(laptops) == 10  # the laptop stood somewhere else in every trace
         feature = tmp_path / f"f{seed}"
-        learned = run_cli("learn-feature", states, "--subspace", "ee_relative:laptop", "--seeds", seed, "-o", feature)
+        learned = run_cli("learn-feature", states, "--seeds", seed, "-o", feature)  # automatic subspace selection
         assert learned.code == 0, learned.stderr
+        subspace = json.loads((feature / "feature.json").read_text())["subspace"]
+        assert subspace["mode"] == "auto"
+        assert subspace["groups"] == ["ee_relative:laptop"]  # the candidate that moves with the laptop wins
         features.append(feature)
     report = tmp_path / "report"
     result = run_cli("evaluate", *features, "--gt", "laptop", "--testset", testset, "-o", report)
