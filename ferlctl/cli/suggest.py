@@ -30,8 +30,8 @@ def suggest_starts(
     score: Annotated[
         StartScore,
         typer.Option(
-            help="weighted (disagreement x mean), disagreement (std of the members), confusion (0.5 - |mean - 0.5|) "
-            "or random."
+            help="weighted (disagreement x mean), disagreement (std of the members), confusion (0.5 - |mean - 0.5|), "
+            "optimistic (mean + disagreement) or random."
         ),
     ] = _SUGGEST.score,
     pool: Annotated[

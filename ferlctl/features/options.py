@@ -108,6 +108,7 @@ class StartScore(StrEnum):
     disagreement = "disagreement"  # standard deviation of the members' values
     weighted = "weighted"  # disagreement x mean: where the members disagree and expect the feature expressed
     confusion = "confusion"  # 0.5 - |mean - 0.5|: the ensemble cannot say high or low
+    optimistic = "optimistic"  # mean + disagreement: where the feature may be high (an upper confidence bound)
     random = "random"  # the baseline: no model of what is informative
 
 

@@ -6,12 +6,12 @@ raw output is first min-max normalised over the candidates; a candidate's disagr
 deviation of the members' values there, its confusion 0.5 - |mean - 0.5|. Disagreement alone asks
 mostly where the members extrapolate, far from the traces, where a sparse feature is 0 and the person
 can only rate the start 0; such traces, where the ensemble did not expect the feature, lift the
-learned feature off 0 around them (laptop, 10 seeds, 6 traces: MSE 0.067 against 0.012 from the
-teacher's own starts). So the default weighs the disagreement by the members' mean, asking where they
-disagree and expect the feature (0.0035). The k picks are spread over the top-scoring candidates by
-greedy farthest-point choice on the end effector's position, so that one round does not ask k times for
-nearly the same trace. Out: the picks as a starts Parquet (which ``simulate_recording`` and a lab's
-teaching session start from) and an HTML figure.
+learned feature off 0 around them (laptop, 10 seeds, 6 traces, test states above the table: MSE 0.052
+against 0.010 from the teacher's own starts). So the default weighs the disagreement by the members'
+mean, asking where they disagree and expect the feature (0.0063). The k picks are spread over the
+top-scoring candidates by greedy farthest-point choice on the end effector's position, so that one
+round does not ask k times for nearly the same trace. Out: the picks as a starts Parquet (which
+``simulate_recording`` and a lab's teaching session start from) and an HTML figure.
 """
 
 from __future__ import annotations
@@ -106,6 +106,8 @@ def start_scores(values: np.ndarray, score: StartScore, seed: int) -> dict[str, 
         chosen = spread * mean
     elif score is StartScore.confusion:
         chosen = 0.5 - np.abs(mean - 0.5)
+    elif score is StartScore.optimistic:
+        chosen = mean + spread
     else:
         chosen = rng(seed).random(values.shape[1])
     return {"score": chosen, "disagreement": spread, "mean": mean}
@@ -152,7 +154,7 @@ def suggest_starts(
 ) -> Suggestion:
     """Score every candidate start by the ensemble at ``feature_path`` and pick k informative, spread-out ones."""
     features = load_features([feature_path])
-    if len(features) < 2 and options.score in (StartScore.disagreement, StartScore.weighted):
+    if len(features) < 2 and options.score in (StartScore.disagreement, StartScore.weighted, StartScore.optimistic):
         msg = f"{feature_path}: one feature cannot disagree with itself; give an ensemble (several `seeds`)"
         raise FeatureError(msg)
     candidates = read_states(candidates_path, "candidate states")
@@ -305,7 +307,8 @@ img {{ max-width: 100%; }} .note {{ font-size: 0.9rem; color: #555; }}
 <h1>Suggested trace starts ({html.escape(starts["score"])})</h1>
 <p class="note">{len(features)} member(s) scored {starts["candidates"]["states"]} candidate states; each member's
 output was min-max normalised over the candidates (a feature means the same up to monotone rescaling). Disagreement:
-the standard deviation of the members' values; weighted: disagreement &times; mean; confusion: 0.5 - |mean - 0.5|.
+the standard deviation of the members' values; weighted: disagreement &times; mean; confusion: 0.5 - |mean - 0.5|;
+optimistic: mean + disagreement.
 The {len(picks)} picks (circled,
 numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: the best first, then each
 the one farthest from those before (end-effector position). Red: the ensemble's training traces (dot at the

@@ -45,6 +45,8 @@ def test_scores() -> None:
     assert start_scores(values, StartScore.weighted, 0)["score"] == pytest.approx([0.25, 0.0, 0.0, 0.25])
     confusion = start_scores(values, StartScore.confusion, 0)["score"]
     assert confusion == pytest.approx([0.5, 0.5, 0.0, 0.5])  # mean 1.0: the members are sure it is high
+    optimistic = start_scores(values, StartScore.optimistic, 0)["score"]
+    assert optimistic == pytest.approx([1.0, 0.5, 1.0, 1.0])  # sure it is high, or maybe: both rank first
     random = start_scores(values, StartScore.random, 3)["score"]
     assert np.array_equal(random, start_scores(values, StartScore.random, 3)["score"])
     assert not np.array_equal(random, start_scores(values, StartScore.random, 4)["score"])
