@@ -8,7 +8,9 @@ traces from there (rating each start and end, as the paper allows for traces tha
 Arms: ``disagreement`` (the ensemble's spread) against ``random`` candidates, with the same teacher
 noise, candidates and member seeds in both (common random numbers); plus the teacher's own TOTAL traces.
 Every count is scored by the mean raw MSE (clipped to [0, 1]) of the ensemble's members on TEST uniform
-test states, the project's evaluation. Each step is the library call behind a ferlctl command
+test states, the project's evaluation, by default on those with the end effector above the table (SCORE_ON):
+below it table's truth (the height) is negative, where no [0, 1] feature can follow, a floor of 0.0116 that
+no start can lower. Both subsets are recorded. Each step is the library call behind a ferlctl command
 (simulate traces, ingest, states, learn-feature, suggest-starts), through real recordings and artefacts.
 
 Rerun (one torch thread per job; a finished (ground truth, seed) is cached and not recomputed):
@@ -40,7 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
 #: own: the teacher picks each next start itself (a random state where the feature is high); diverse: the
 #: teacher's own diverse starts for all N traces at once; the rest: suggest-starts with that score
-ARMS = ("own", "diverse", "weighted", "disagreement", "confusion", "random")
+ARMS = ("own", "diverse", "weighted", "disagreement", "confusion", "optimistic", "random")
+SUBSETS = ("all", "above_table")  # score_feature's test-state subsets
 CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test set's draw
 TEST_SEED = 0
 
@@ -60,6 +63,7 @@ class Config:
     test: int = 10_000
     bootstrap: bool = False
     pool: float = 0.1
+    score_on: str = "above_table"  # or "all": the test states the checks use
     arms: tuple[str, ...] = ARMS
 
     def key(self, gt: str, seed: int, arm: str) -> str:
@@ -104,12 +108,20 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
         write_features(ensembles[bootstrap], learn_features(data, options), data, options, 1, record)
     ensemble = ensembles[config.bootstrap]
     x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
-    mses = []
+    scores = []
     for feature in load_features([ensembles[False]], clip=True):
         index = [columns.index(c) for c in feature.columns]
-        mses.append(score_feature(feature, x[:, index], truth, above, clip=True)["all"]["mse"])
+        scores.append(score_feature(feature, x[:, index], truth, above, clip=True))
+    by_subset = {subset: float(np.mean([s[subset]["mse"] for s in scores])) for subset in SUBSETS}
+    members = [s[config.score_on]["mse"] for s in scores]
     labels = [t.get("start_label") for t in data.meta["traces"]]
-    return {"ensemble": ensemble, "mse": float(np.mean(mses)), "members": mses, "start_labels": labels}
+    return {
+        "ensemble": ensemble,
+        "mse": by_subset[config.score_on],
+        "by_subset": by_subset,
+        "members": members,
+        "start_labels": labels,
+    }
 
 
 def _test_set(gt: str, config: Config) -> dict[str, Any]:
@@ -129,7 +141,7 @@ def _test_set(gt: str, config: Config) -> dict[str, Any]:
         "truth": truth,
         "above": above,
         "columns": layout.columns,
-        "mse_zero": float((truth**2).mean()),
+        "mse_zero": {"all": float((truth**2).mean()), "above_table": float((truth[above] ** 2).mean())},
     }
 
 
@@ -158,6 +170,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
         learned = _learn(recordings, work / "start", config, test)
         count = config.start
         curve, members = {str(count): learned["mse"]}, {str(count): learned["members"]}
+        by_subset = {subset: {str(count): learned["by_subset"][subset]} for subset in SUBSETS}
         while count < config.total:
             k = min(config.round, config.total - count)
             recording = work / f"round-{count}.mcap"
@@ -177,14 +190,18 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
             count += k
             learned = _learn(recordings, work / f"round-{count}", config, test)
             curve[str(count)], members[str(count)] = learned["mse"], learned["members"]
+            for subset in SUBSETS:
+                by_subset[subset][str(count)] = learned["by_subset"][subset]
         return {
             "gt": gt,
             "seed": seed,
             "arm": arm,
             "mse": curve,
             "members": members,
+            "by_subset": by_subset,
             "start_labels": learned["start_labels"],
-            "mse_zero": test["mse_zero"],
+            "mse_zero": test["mse_zero"][config.score_on],
+            "mse_zero_by_subset": test["mse_zero"],
             "cpu_s": time.process_time() - began,
         }
     finally:
@@ -206,6 +223,16 @@ def _cached(out: Path, gt: str, seed: int, arm: str, config: Config) -> dict[str
 def _mean_se(values: list[float]) -> tuple[float, float]:
     array = np.asarray(values, dtype=float)
     return float(array.mean()), float(array.std(ddof=1) / np.sqrt(len(array))) if len(array) > 1 else 0.0
+
+
+def _paired(runs: list[dict[str, Any]], baselines: list[dict[str, Any]], count: int) -> float:
+    """How many standard errors an arm's MSE lies above the baseline's at a count, paired by seed (the two
+    share first traces, teacher noise and candidates): > 2 is worse beyond chance (one-sided, about 5 %)."""
+    difference = np.array([a["mse"][str(count)] - b["mse"][str(count)] for a, b in zip(runs, baselines, strict=True)])
+    if len(difference) < 2:
+        return 0.0
+    spread = float(difference.std(ddof=1) / np.sqrt(len(difference)))
+    return float(difference.mean()) / spread if spread > 0 else 0.0
 
 
 def _seed(run: dict[str, Any]) -> int:
@@ -240,6 +267,7 @@ def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
                     "target": target,
                     "reaches_it_at": next((n for n in counts if mean[n] <= target), None),
                     "worse_at": [n for n in counts[1:] if mean[n] > arms[base][str(n)][0]],
+                    "significantly_worse_at": [n for n in counts[1:] if _paired(runs[arm], runs[base], n) > 2.0],
                     "seeds_lower": {
                         str(n): sum(
                             a["mse"][str(n)] < b["mse"][str(n)] for a, b in zip(runs[arm], runs[base], strict=True)
@@ -264,6 +292,7 @@ COLOURS = {
     "disagreement": "tab:orange",
     "weighted": "tab:red",
     "confusion": "tab:purple",
+    "optimistic": "tab:brown",
     "random": "gray",
 }
 LABELS = {
@@ -272,6 +301,7 @@ LABELS = {
     "disagreement": "suggested: disagreement",
     "weighted": "suggested: disagreement x mean",
     "confusion": "suggested: confusion",
+    "optimistic": "suggested: mean + disagreement",
     "random": "random candidates",
 }
 
@@ -296,7 +326,7 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
         ax.axhline(s["mse_zero"], color="tab:green", linestyle="--", linewidth=1, label="predicting 0")
         ax.set_title(f"{gt} ({s['seeds']} seeds)")
         ax.set_xlabel("traces in all")
-        ax.set_ylabel("raw MSE (clipped), mean ± SE")
+        ax.set_ylabel(f"raw MSE (clipped, {config.score_on.replace('_', ' ')}), mean ± SE")
         ax.set_xticks(s["counts"])
         ax.set_yscale("log")
     handles, labels = axes[0][0].get_legend_handles_labels()
@@ -325,7 +355,8 @@ def page(summary: dict[str, Any], config: Config) -> str:
                 checks.append(
                     f"<li><b>{gt}, {LABELS[arm]}</b> against {LABELS[base]}: reaches its {config.total}-trace MSE "
                     f"({c['target']:.4f}) at {c['reaches_it_at'] or 'no count'} traces (target: at most 6); worse "
-                    f"(mean) at {c['worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
+                    f"(mean) at {c['worse_at'] or 'no count'}, beyond 2 SE of the paired differences at "
+                    f"{c['significantly_worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
                     f"{s['seeds']}).</li>"
                 )
     cpu = ", ".join(f"{gt} {s['cpu_s'] / 60:.0f}" for gt, s in summary.items())
@@ -367,6 +398,7 @@ def main() -> None:
         parser.add_argument(f"--{name}", type=int, default=getattr(defaults, name))
     parser.add_argument("--pool", type=float, default=defaults.pool)
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
+    parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
     parser.add_argument("--report-only", action="store_true", help="summarise what the cache holds, run nothing")
     args = parser.parse_args()
     config = Config(
@@ -376,6 +408,7 @@ def main() -> None:
         **{n: getattr(args, n) for n in ("start", "round", "total", "members", "epochs", "candidates", "test")},
         bootstrap=args.bootstrap,
         pool=args.pool,
+        score_on=args.score_on,
     )
     if not set(config.arms) & set(BASELINES):
         parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")
