@@ -44,21 +44,21 @@ table.note ?= simulated traces (ferlctl simulate traces --gt table)
 # their feature's variables when used, so a CONFIG that moves laptop.recording moves laptop_36d's too.
 APPENDIX ?= laptop coffee proxemics between_objects table
 PAPER_36D ?= $(if $(CONFIG),no,yes)
+# $1 feature, $2 appendix study: the feature's data, read when used
+define appendix_data
+$2.gt ?= $$(or $$($1.gt),$1)
+$2.recording ?= $$($1.recording)
+$2.scene ?= $$($1.scene)
+$2.simulate ?= $$($1.simulate)
+$2.learn ?= --contradicting off
+endef
 define appendix_study
-$1_36d.gt ?= $$(or $$($1.gt),$1)
-$1_36d.recording ?= $$($1.recording)
-$1_36d.scene ?= $$($1.scene)
-$1_36d.simulate ?= $$($1.simulate)
+$(call appendix_data,$1,$1_36d)
+$(call appendix_data,$1,$1_36d_heuristic)
 $1_36d.subspace ?= positions+ee_rotation
-$1_36d.learn ?= --contradicting off
 $1_36d.note ?= 36-D (positions + ee_rotation), without the subspace heuristic
-$1_36d_heuristic.gt ?= $$(or $$($1.gt),$1)
-$1_36d_heuristic.recording ?= $$($1.recording)
-$1_36d_heuristic.scene ?= $$($1.scene)
-$1_36d_heuristic.simulate ?= $$($1.simulate)
 $1_36d_heuristic.subspace ?= auto
 $1_36d_heuristic.select ?= --candidates positions,ee_rotation --selection-folds 1
-$1_36d_heuristic.learn ?= --contradicting off
 $1_36d_heuristic.note ?= 36-D with the subspace heuristic of the paper: positions or ee_rotation, one held-out half
 endef
 $(foreach f,$(APPENDIX),$(eval $(call appendix_study,$f)))

@@ -115,13 +115,7 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     by_subset = {subset: float(np.mean([s[subset]["mse"] for s in scores])) for subset in SUBSETS}
     members = [s[config.score_on]["mse"] for s in scores]
     labels = [t.get("start_label") for t in data.meta["traces"]]
-    return {
-        "ensemble": ensemble,
-        "mse": by_subset[config.score_on],
-        "by_subset": by_subset,
-        "members": members,
-        "start_labels": labels,
-    }
+    return {"ensemble": ensemble, "by_subset": by_subset, "members": members, "start_labels": labels}
 
 
 def _test_set(gt: str, config: Config) -> dict[str, Any]:
@@ -169,7 +163,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
         recordings = [simulate_recording(work / "start.mcap", model, scene, gt, config.start, seed=seed).path]
         learned = _learn(recordings, work / "start", config, test)
         count = config.start
-        curve, members = {str(count): learned["mse"]}, {str(count): learned["members"]}
+        members = {str(count): learned["members"]}
         by_subset = {subset: {str(count): learned["by_subset"][subset]} for subset in SUBSETS}
         while count < config.total:
             k = min(config.round, config.total - count)
@@ -189,14 +183,14 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
                 recordings.append(recording)
             count += k
             learned = _learn(recordings, work / f"round-{count}", config, test)
-            curve[str(count)], members[str(count)] = learned["mse"], learned["members"]
+            members[str(count)] = learned["members"]
             for subset in SUBSETS:
                 by_subset[subset][str(count)] = learned["by_subset"][subset]
         return {
             "gt": gt,
             "seed": seed,
             "arm": arm,
-            "mse": curve,
+            "mse": by_subset[config.score_on],
             "members": members,
             "by_subset": by_subset,
             "start_labels": learned["start_labels"],

@@ -16,6 +16,8 @@ def main() -> None:
     ap.add_argument("--link", action="append", default=[], help="text|href: a related page, listed under the table")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args()
+    if any("|" not in link for link in a.link):  # refused before any study is read
+        ap.error("--link takes text|href (INDEX_LINKS: words text_with_underscores|href)")
     runs = Path(a.runs)
     head = (
         "| study | ground truth | recording | start/end labels | MSE_norm by N (mean ± s.e.) "
@@ -52,8 +54,6 @@ def main() -> None:
     if picked["selected"]:
         share = 100 * picked["correct"] / picked["selected"]
         after.append(f"Selection over all studies: {picked['correct']} of {picked['selected']} runs ({share:.0f} %).")
-    if any("|" not in link for link in a.link):
-        ap.error("--link takes text|href (INDEX_LINKS: words text_with_underscores|href)")
     links = [link.split("|", 1) for link in a.link]
     md += ["", *after, *(f"- [{text}]({href})" for text, href in links)]
     page = (
