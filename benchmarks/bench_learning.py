@@ -174,7 +174,7 @@ def _quality(datasets: dict[str, StatesData], tmp: Path) -> list[Row]:
         for name, data in datasets.items():
             options = LearnOptions(traces=10, seeds=tuple(range(10)), selection_folds=folds, candidates=candidates)
             picks = select_subspaces(data, {s: choose_traces(data, options, s) for s in options.seeds}, options)
-            right += sum(in_subspace(p.chosen, SUBSPACE_OF[FEATURES[name][0]]) for p in picks)
+            right += sum(in_subspace(p.chosen, FEATURES[name][0]) for p in picks)
         figure = f"subspace selection picks the ground truth's, 4 features x 10 seeds, {label}"
         rows.append(Row("learning", figure, 100 * right / 40, "%", PAPER_PICKS, 85.0, higher_is_better=True))
     for name, data in datasets.items():

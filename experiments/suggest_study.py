@@ -64,6 +64,7 @@ class Config:
     bootstrap: bool = False
     pool: float = 0.1
     score_on: str = "above_table"  # or "all": the test states the checks use
+    subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
     arms: tuple[str, ...] = ARMS
 
     def key(self, gt: str, seed: int, arm: str) -> str:
@@ -98,7 +99,7 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     ensembles = {}
     for bootstrap in sorted({config.bootstrap, False}):
         options = LearnOptions(
-            subspace=["positions"],
+            subspace=None if config.subspace == "auto" else config.subspace.split("+"),
             seeds=tuple(range(config.members)),
             config=TrainConfig(epochs=config.epochs),
             bootstrap=bootstrap,
@@ -393,6 +394,7 @@ def main() -> None:
     parser.add_argument("--pool", type=float, default=defaults.pool)
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
+    parser.add_argument("--subspace", default=defaults.subspace, help="column groups joined by +, or auto")
     parser.add_argument("--report-only", action="store_true", help="summarise what the cache holds, run nothing")
     args = parser.parse_args()
     config = Config(
@@ -403,6 +405,7 @@ def main() -> None:
         bootstrap=args.bootstrap,
         pool=args.pool,
         score_on=args.score_on,
+        subspace=args.subspace,
     )
     if not set(config.arms) & set(BASELINES):
         parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")

@@ -110,17 +110,26 @@ SUBSPACE_OF = {
     "proxemics": "positions",
     "between_objects": "positions",
 }
-_POSITION_GROUPS = ("positions", "ee_position")
+#: The axes of the EE's position a positions feature depends on: a chosen group of positions counts as
+#: the feature's subspace only if it holds them (``ee_xy`` is not table's, ``ee_z`` not laptop's).
+AXES_OF = {"table": "z", "laptop": "xy", "human": "xy", "proxemics": "xy", "between_objects": "xy"}
+_PARTIAL_AXES = {"ee_xy": "xy", "ee_z": "z"}
+_POSITION_GROUPS = ("positions", "ee_position", *_PARTIAL_AXES)
 _POSITION_PREFIXES = ("relative:", "ee_relative:")
 
 
-def in_subspace(chosen: str, truth: str) -> bool:
-    """Whether a chosen candidate (groups joined by +) is of the ground truth's subspace: for ``positions``,
-    every group holds positions (``positions``, ``ee_position``, ``relative:<o>``, ``ee_relative:<o>``)."""
+def in_subspace(chosen: str, gt: str) -> bool:
+    """Whether a chosen candidate (groups joined by +) is of ground truth ``gt``'s subspace: for a positions
+    feature, every group holds positions (``positions``, ``ee_position``, ``ee_xy``, ``ee_z``,
+    ``relative:<o>``, ``ee_relative:<o>``) and together they hold the axes it depends on."""
+    truth = SUBSPACE_OF.get(gt, gt)
     if truth != "positions":
         return chosen == truth
     groups = chosen.split("+")
-    return all(g in _POSITION_GROUPS or g.startswith(_POSITION_PREFIXES) for g in groups)
+    if not all(g in _POSITION_GROUPS or g.startswith(_POSITION_PREFIXES) for g in groups):
+        return False
+    held = {axis for g in groups for axis in _PARTIAL_AXES.get(g, "xyz")}
+    return set(AXES_OF.get(gt, "xyz")) <= held
 
 
 def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:

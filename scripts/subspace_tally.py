@@ -2,8 +2,9 @@
 
 Reads learn-feature FEATURE_DIR/feature.json files (``subspace.selection.chosen``) and compares
 with ``ferlctl.groundtruth.SUBSPACE_OF`` (``in_subspace``: for a positions feature any group of
-positions counts, e.g. ``ee_position`` or ``ee_relative:laptop``). Runs that reused a SUBSPACE.json
-(``--subspace-from``, the one-trace runs) or fixed the subspace are counted apart, not as selections.
+positions holding its axes counts, e.g. ``ee_position``, ``ee_xy`` or ``ee_relative:laptop``). Runs
+that reused a SUBSPACE.json (``--subspace-from``, the one-trace runs) or fixed the subspace are counted
+apart, not as selections.
 
     python scripts/subspace_tally.py --study laptop --gt laptop -o tally.json runs/laptop/traces-*/seed-*/feature.json
 """
@@ -26,10 +27,10 @@ def truth_of(gt: str) -> str | None:
     return SUBSPACE_OF.get(gt)
 
 
-def matches(chosen: str | None, truth: str | None) -> bool:
+def matches(chosen: str | None, gt: str) -> bool:
     from ferlctl.groundtruth import in_subspace
 
-    return chosen is not None and truth is not None and in_subspace(chosen, truth)
+    return chosen is not None and truth_of(gt) is not None and in_subspace(chosen, gt)
 
 
 def tally(study: str, gt: str, files: list[str]) -> dict:
@@ -48,7 +49,7 @@ def tally(study: str, gt: str, files: list[str]) -> dict:
             row["reused"] += 1
         elif sub.get("selection") and sub.get("mode") == "auto":
             row["selected"] += 1
-            row["correct"] += int(matches(sub["selection"].get("chosen"), truth))
+            row["correct"] += int(matches(sub["selection"].get("chosen"), gt))
         else:
             row["fixed"] += 1
     total_sel = sum(r["selected"] for r in per_n.values())

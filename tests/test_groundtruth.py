@@ -43,12 +43,18 @@ def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pyte
         resolve("lab_features:nope")
 
 
-def test_any_group_of_positions_is_a_positions_feature_s_subspace() -> None:
+def test_any_group_of_positions_holding_the_feature_s_axes_is_its_subspace() -> None:
     from ferlctl.groundtruth import in_subspace
 
-    assert in_subspace("ee_position", "positions")
-    assert in_subspace("ee_relative:laptop+relative:human", "positions")
-    assert not in_subspace("ee_rotation", "positions")
-    assert not in_subspace("positions+ee_rotation", "positions")
-    assert in_subspace("ee_rotation", "ee_rotation")
-    assert not in_subspace("ee_position", "ee_rotation")
+    assert in_subspace("ee_position", "laptop")
+    assert in_subspace("ee_relative:laptop+relative:human", "proxemics")
+    assert in_subspace("ee_xy", "between_objects")
+    assert not in_subspace("ee_z", "laptop")  # the height alone lacks the plane
+    assert in_subspace("ee_z", "table")
+    assert not in_subspace("ee_xy", "table")
+    assert in_subspace("ee_xy+ee_z", "table")
+    assert not in_subspace("ee_rotation", "laptop")
+    assert not in_subspace("positions+ee_rotation", "laptop")
+    assert in_subspace("ee_rotation", "coffee")
+    assert not in_subspace("ee_position", "coffee")
+    assert in_subspace("ee_position", "positions")  # a subspace name in place of a ground truth: any axes

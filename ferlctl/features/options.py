@@ -17,11 +17,14 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 #: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation, the EE's
-#: position alone, and the EE relative to each object that moves between traces (README "learn-feature").
+#: position alone and over the table plane, and the EE relative to each object that moves between traces
+#: (README "learn-feature"). Not ``ee_z``: a 1-D network that learns next to nothing scores a low held-out
+#: loss, and selection chose it for laptop in 3 of 10 seeds (raw MSE 0.38 there).
 DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (
     ("positions",),
     ("ee_rotation",),
     ("ee_position",),
+    ("ee_xy",),
     ("ee_relative:*",),
 )
 

@@ -2,8 +2,10 @@
 
 For the 7-DOF JACO2 with two objects this is the recorded 97-D layout: angles 0:7, rotations 7:70
 (row-major 3x3 per frame), frame positions 70:91, object positions 91:97. Named column groups
-(``angles``, ``rotations``, ``ee_rotation``, ``positions``, ``ee_position``, ``objects``) let later
-stages pick subspaces (the paper's 27-D positions and 9-D EE rotation) by name.
+(``angles``, ``rotations``, ``ee_rotation``, ``positions``, ``ee_position``, ``ee_xy``, ``ee_z``,
+``objects``) let later stages pick subspaces (the paper's 27-D positions and 9-D EE rotation) by name;
+``ee_xy`` is the end effector over the table plane (where the paper's proximity features live) and
+``ee_z`` its height, both in the base frame.
 
 Derived groups are computed from the stored columns whenever they are selected, never stored:
 ``relative:<object>`` holds every joint frame's xyz minus the object's xyz (columns named
@@ -29,7 +31,7 @@ if TYPE_CHECKING:
 
     from ferlctl.kinematics.model import RobotModel
 
-GROUPS = ("angles", "rotations", "ee_rotation", "positions", "ee_position", "objects")
+GROUPS = ("angles", "rotations", "ee_rotation", "positions", "ee_position", "ee_xy", "ee_z", "objects")
 #: Derived groups per object, ``<kind>:<object>``; ``<kind>:*`` in a candidate list means one candidate per object.
 RELATIVE, EE_RELATIVE = "relative", "ee_relative"
 EACH_OBJECT = "*"
@@ -68,6 +70,8 @@ class StateLayout:
             "ee_rotation": rotations[9 * ee : 9 * ee + 9],
             "positions": frame_xyz + objects,
             "ee_position": frame_xyz[3 * ee : 3 * ee + 3],
+            "ee_xy": frame_xyz[3 * ee : 3 * ee + 2],
+            "ee_z": frame_xyz[3 * ee + 2 : 3 * ee + 3],
             "objects": objects,
         }
 
