@@ -46,6 +46,8 @@ def test_toy_robot_frames_and_layout(tmp_path: Path) -> None:
     layout = RawStateBuilder(tool, ["cup"]).layout
     assert len(layout.columns) == 3 + 9 * 4 + 3 * 4 + 3
     assert layout.groups["ee_position"] == ["tool.x", "tool.y", "tool.z"]
+    assert layout.groups["ee_xy"] == ["tool.x", "tool.y"]  # over the table plane
+    assert layout.groups["ee_z"] == ["tool.z"]
     # the fixed mount: tool = c * origin, independent of q beyond c
     q = torch.tensor([[0.3, 0.2, -1.0]], dtype=torch.float64)
     rotations, positions = tool.frames(q, ["c", "tool"])
