@@ -380,6 +380,23 @@ def _seeds(text: str) -> tuple[int, ...]:
     return tuple(range(int(lo), int(hi) + 1)) if hi else tuple(int(s) for s in text.split(","))
 
 
+def _subspace_error(subspace: str) -> str | None:
+    """Why ``--subspace`` names no subspace of the study's scene (None: it does), before any work starts."""
+    if subspace == "auto":
+        return None
+    from ferlctl.errors import FeatureError
+    from ferlctl.kinematics.layout import RawStateBuilder
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.scene import load_scene
+
+    layout = RawStateBuilder(RobotModel.load(), list(load_scene(SCENE).objects)).layout
+    try:
+        layout.select(subspace.split("+"))
+    except FeatureError as err:
+        return f"--subspace {subspace}: {err}"
+    return None
+
+
 def main() -> None:
     """Run (or resume) the study and write study.json and study.html."""
     defaults = Config()
@@ -409,6 +426,8 @@ def main() -> None:
     )
     if not set(config.arms) & set(BASELINES):
         parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")
+    if problem := _subspace_error(config.subspace):
+        parser.error(problem)
     os.environ["OMP_NUM_THREADS"] = "1"
     jobs = [(gt, seed, arm) for gt in config.gts for seed in config.seeds for arm in config.arms]
     if args.report_only:

@@ -39,3 +39,11 @@ def test_reduced_study(tmp_path: Path) -> None:
     again = _study(tmp_path, "--report-only")  # from the cache, nothing recomputed
     assert again.returncode == 0, again.stderr
     assert json.loads((tmp_path / "study.json").read_text())["summary"] == document["summary"]
+
+
+def test_an_unknown_subspace_is_refused_before_any_work(tmp_path: Path) -> None:
+    run = _study(tmp_path / "out", "--subspace", "ee_nowhere")
+    assert run.returncode == 2
+    assert "--subspace ee_nowhere: unknown column group(s) ee_nowhere" in run.stderr.splitlines()[-1]
+    assert "Traceback" not in run.stderr
+    assert not (tmp_path / "out").exists()
