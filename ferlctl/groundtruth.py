@@ -113,14 +113,14 @@ SUBSPACE_OF = {
 #: The axes of the EE's position a positions feature depends on: a chosen group of positions counts as
 #: the feature's subspace only if it holds them (``ee_xy`` is not table's, ``ee_z`` not laptop's).
 AXES_OF = {"table": "z", "laptop": "xy", "human": "xy", "proxemics": "xy", "between_objects": "xy"}
-_PARTIAL_AXES = {"ee_xy": "xy", "ee_z": "z"}
+_PARTIAL_AXES = {"ee_xy": "xy", "ee_z": "z", "ee_distances": "xy"}  # distances over the plane: xy
 _POSITION_GROUPS = ("positions", "ee_position", *_PARTIAL_AXES)
 _POSITION_PREFIXES = ("relative:", "ee_relative:")
 
 
 def in_subspace(chosen: str, gt: str) -> bool:
     """Whether a chosen candidate (groups joined by +) is of ground truth ``gt``'s subspace: for a positions
-    feature, every group holds positions (``positions``, ``ee_position``, ``ee_xy``, ``ee_z``,
+    feature, every group holds positions (``positions``, ``ee_position``, ``ee_xy``, ``ee_z``, ``ee_distances``,
     ``relative:<o>``, ``ee_relative:<o>``) and together they hold the axes it depends on."""
     truth = SUBSPACE_OF.get(gt, gt)
     if truth != "positions":

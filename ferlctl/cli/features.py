@@ -35,7 +35,9 @@ StatesArgument = Annotated[Path, typer.Argument(metavar="STATES", help="States P
 CandidatesOption = Annotated[
     str,
     typer.Option(
-        metavar="LIST", help="Comma-separated candidate subspaces (groups joined by +) for automatic selection."
+        metavar="LIST",
+        help="Comma-separated candidate subspaces (groups joined by +) for automatic selection; "
+        "`default` stands for the defaults (`default,ee_distances` adds one).",
     ),
 ]
 SelectionEpochsOption = Annotated[int, typer.Option(metavar="N", help="Epochs per candidate in subspace selection.")]

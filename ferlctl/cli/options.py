@@ -113,9 +113,19 @@ def parse_subspace(text: str) -> list[str]:
     return groups
 
 
+#: In a candidate list, the default candidates.
+DEFAULT_WORD = "default"
+
+
 def parse_candidates(text: str) -> tuple[tuple[str, ...], ...]:
-    """Comma-separated subspaces, e.g. ``positions,ee_rotation,positions+ee_rotation``."""
-    return tuple(tuple(parse_subspace(c)) for c in text.split(",")) if text else DEFAULT_CANDIDATES
+    """Comma-separated subspaces, e.g. ``positions,ee_rotation,positions+ee_rotation``; ``default`` stands for
+    the default candidates, so ``default,ee_distances`` adds one to them."""
+    if not text:
+        return DEFAULT_CANDIDATES
+    parsed: list[tuple[str, ...]] = []
+    for item in text.split(","):
+        parsed += DEFAULT_CANDIDATES if item.strip() == DEFAULT_WORD else [tuple(parse_subspace(item))]
+    return tuple(dict.fromkeys(parsed))
 
 
 RobotOption = Annotated[

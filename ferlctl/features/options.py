@@ -19,7 +19,9 @@ if TYPE_CHECKING:
 #: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation, the EE's
 #: position alone and over the table plane, and the EE relative to each object that moves between traces
 #: (README "learn-feature"). Not ``ee_z``: a 1-D network that learns next to nothing scores a low held-out
-#: loss, and selection chose it for laptop in 3 of 10 seeds (raw MSE 0.38 there).
+#: loss, and selection chose it for laptop in 3 of 10 seeds (raw MSE 0.38 there). Not ``ee_distances``:
+#: it has the lower held-out loss on proxemics too, where its round bump doubles the raw MSE (0.036 against
+#: 0.017 with ``ee_xy``); ``--candidates default,ee_distances`` adds it.
 DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (
     ("positions",),
     ("ee_rotation",),

@@ -11,9 +11,11 @@ Derived groups are computed from the stored columns whenever they are selected, 
 ``relative:<object>`` holds every joint frame's xyz minus the object's xyz (columns named
 ``<frame>.x-<object>.x``) and ``ee_relative:<object>`` the end effector's alone, so a feature of
 "where the arm is with respect to the laptop" stays one function when the laptop moves between
-traces. Scene objects carry no orientation, so the differences are in the base frame's axes. A
-:class:`ColumnPicker` maps raw states to any columns, stored or derived, in numpy or
-(differentiably) in torch.
+traces. Scene objects carry no orientation, so the differences are in the base frame's axes.
+``ee_distances`` holds the end effector's distance over the table plane to every object (columns
+``|<ee>.xy-<object>.xy|``): a network on it falls off with distance where the traces show it
+falling, rather than extrapolating a ramp in x and y. A :class:`ColumnPicker` maps raw states to
+any columns, stored or derived, in numpy or (differentiably) in torch.
 """
 
 from __future__ import annotations
@@ -34,7 +36,11 @@ if TYPE_CHECKING:
 GROUPS = ("angles", "rotations", "ee_rotation", "positions", "ee_position", "ee_xy", "ee_z", "objects")
 #: Derived groups per object, ``<kind>:<object>``; ``<kind>:*`` in a candidate list means one candidate per object.
 RELATIVE, EE_RELATIVE = "relative", "ee_relative"
+#: Derived group of the end effector's distance over the table plane to every scene object.
+EE_DISTANCES = "ee_distances"
 EACH_OBJECT = "*"
+#: Added under the square root of a distance, so that its gradient is finite over the object (m^2).
+_DISTANCE_EPS2 = 1e-12
 _AXES = ("x", "y", "z")
 
 
@@ -81,12 +87,28 @@ class StateLayout:
         return {f"{f}.{a}-{o}.{a}": (f"{f}.{a}", f"{o}.{a}") for o in self.objects for f in self.frames for a in _AXES}
 
     @property
+    def distances(self) -> dict[str, tuple[tuple[str, str], tuple[str, str]]]:
+        """Distance columns: name -> (the EE's x, y columns, the object's x, y columns)."""
+        ee = (f"{self.ee_frame}.x", f"{self.ee_frame}.y")
+        return {f"|{self.ee_frame}.xy-{o}.xy|": (ee, (f"{o}.x", f"{o}.y")) for o in self.objects}
+
+    @property
+    def derived_sources(self) -> dict[str, tuple[str, ...]]:
+        """Every derived column with the stored columns it is computed from."""
+        sources: dict[str, tuple[str, ...]] = dict(self.derived)
+        sources.update({name: (*a, *b) for name, (a, b) in self.distances.items()})
+        return sources
+
+    @property
     def derived_groups(self) -> dict[str, list[str]]:
-        """``relative:<object>``: the joint frames' xyz minus the object's; ``ee_relative:<object>``: the EE's."""
+        """``relative:<object>``: the joint frames' xyz minus the object's; ``ee_relative:<object>``: the EE's;
+        ``ee_distances``: the EE's distance over the table plane to each object (when there are objects)."""
         groups = {}
         for o in self.objects:
             groups[f"{RELATIVE}:{o}"] = [f"{f}.{a}-{o}.{a}" for f in self.frames for a in _AXES]
             groups[f"{EE_RELATIVE}:{o}"] = [f"{self.ee_frame}.{a}-{o}.{a}" for a in _AXES]
+        if self.objects:
+            groups[EE_DISTANCES] = list(self.distances)
         return groups
 
     def select(self, groups: Sequence[str]) -> list[str]:
@@ -97,7 +119,7 @@ class StateLayout:
             msg = f"unknown column group(s) {', '.join(unknown)}; known: {', '.join(known)}"
             raise FeatureError(msg)
         chosen = {c for g in groups for c in known[g]}
-        return [c for c in [*self.columns, *self.derived] if c in chosen]
+        return [c for c in [*self.columns, *self.derived_sources] if c in chosen]
 
     def moving(self, states: np.ndarray) -> list[str]:
         """The objects whose position differs between the given raw states (N, D)."""
@@ -113,23 +135,30 @@ class StateLayout:
 
         Selection passes the objects that move: relative to a fixed object is the absolute group
         shifted, already a candidate (``positions``, ``ee_position``) and named for what it is.
+        ``ee_distances`` stays a candidate while the scene has objects, moving or not (a distance is
+        not a shift of any stored group).
         """
         wildcards = {f"{kind}:{EACH_OBJECT}": kind for kind in (RELATIVE, EE_RELATIVE)}
         names = self.objects if objects is None else tuple(objects)
         expanded: list[tuple[str, ...]] = []
         for candidate in candidates:
+            if EE_DISTANCES in candidate and not self.objects:
+                continue  # distances to objects, in a scene without any
             if not any(g in wildcards for g in candidate):
                 expanded.append(tuple(candidate))
                 continue
             expanded += [tuple(f"{wildcards[g]}:{o}" if g in wildcards else g for g in candidate) for o in names]
         if not expanded:
-            msg = f"no candidate subspace applies: {', '.join(wildcards)} stand for objects that move, and none does"
+            msg = (
+                f"no candidate subspace applies: {', '.join(wildcards)} stand for objects that move, and none does; "
+                f"{EE_DISTANCES} needs scene objects"
+            )
             raise FeatureError(msg)
         return list(dict.fromkeys(expanded))
 
     def missing(self, columns: Sequence[str]) -> list[str]:
         """The columns that states of this layout neither store nor derive."""
-        known = {*self.columns, *self.derived}
+        known = {*self.columns, *self.derived_sources}
         return [c for c in columns if c not in known]
 
     def picker(self, columns: Sequence[str]) -> ColumnPicker:
@@ -139,9 +168,16 @@ class StateLayout:
             msg = f"states lack column(s) {', '.join(missing[:5])} (objects: {', '.join(self.objects) or 'none'})"
             raise FeatureError(msg)
         index = {c: i for i, c in enumerate(self.columns)}
-        derived = self.derived
-        sources = [derived.get(c, (c, None)) for c in columns]
-        return ColumnPicker([index[a] for a, _ in sources], [-1 if b is None else index[b] for _, b in sources])
+        derived, distances = self.derived, self.distances
+        linear = [c for c in columns if c not in distances]
+        sources = [derived.get(c, (c, None)) for c in linear]
+        pairs = [distances[c] for c in columns if c in distances]
+        return ColumnPicker(
+            [index[a] for a, _ in sources],
+            [-1 if b is None else index[b] for _, b in sources],
+            [[index[c] for c in (*a, *b)] for a, b in pairs],
+            [columns.index(c) for c in [*linear, *(c for c in columns if c in distances)]],
+        )
 
     def to_json(self) -> dict[str, Any]:
         """JSON form stored in artefact metadata (groups spelled out for readers without ferlctl)."""
@@ -161,31 +197,51 @@ class StateLayout:
 
 
 class ColumnPicker(torch.nn.Module):
-    """Raw states (B, D) -> chosen columns (B, K): stored ones copied, derived ones as a difference of two.
+    """Raw states (B, D) -> chosen columns (B, K): stored ones copied, derived ones as a difference of two
+    or as a planar distance (the norm of two differences).
 
     ``forward`` is differentiable (a planner's gradient reaches the joint frames through it);
     :meth:`array` is the same map on numpy matrices. Stored columns come out bit-identical.
+    ``plus``/``minus``: the copied or differenced columns; ``planar``: per distance column the indices of
+    (ax, ay, bx, by); ``order``: where each of them (linear ones first) goes in the output.
     """
 
-    def __init__(self, plus: list[int], minus: list[int]) -> None:
+    def __init__(
+        self, plus: list[int], minus: list[int], planar: list[list[int]] | None = None, order: list[int] | None = None
+    ) -> None:
         super().__init__()
         self.plus: torch.Tensor
         self.minus: torch.Tensor
         self.mask: torch.Tensor
+        self.planar: torch.Tensor
+        self.inverse: torch.Tensor
+        planar = planar or []
+        order = list(range(len(plus) + len(planar))) if order is None else order
         self.register_buffer("plus", torch.tensor(plus, dtype=torch.long))
         self.register_buffer("minus", torch.tensor([max(m, 0) for m in minus], dtype=torch.long))
         self.register_buffer("mask", torch.tensor([m >= 0 for m in minus], dtype=torch.bool))
+        self.register_buffer("planar", torch.tensor(planar, dtype=torch.long).reshape(-1, 4))
+        self.register_buffer("inverse", torch.argsort(torch.tensor(order, dtype=torch.long)))
         self.derives = bool(self.mask.any())
+        self.reorders = bool(len(planar)) and order != list(range(len(order)))
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """(B, K) columns of (B, D) raw states."""
         picked = states.index_select(1, self.plus)
-        if not self.derives:
+        if self.derives:
+            picked = picked - states.index_select(1, self.minus) * self.mask.to(states.dtype)
+        if not len(self.planar):
             return picked
-        return picked - states.index_select(1, self.minus) * self.mask.to(states.dtype)
+        ends = states.index_select(1, self.planar.reshape(-1)).reshape(len(states), -1, 2, 2)
+        delta = ends[:, :, 0] - ends[:, :, 1]
+        distance = torch.sqrt((delta * delta).sum(2) + _DISTANCE_EPS2)
+        both = torch.cat([picked, distance], 1)
+        return both.index_select(1, self.inverse) if self.reorders else both
 
     def array(self, states: np.ndarray) -> np.ndarray:
         """The same map on a numpy (N, D) matrix."""
+        if len(self.planar):
+            return self.forward(torch.from_numpy(np.ascontiguousarray(states))).numpy()
         picked: np.ndarray = states[:, self.plus.numpy()]
         if not self.derives:
             return picked

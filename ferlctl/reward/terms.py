@@ -415,7 +415,7 @@ class RewardCost(torch.nn.Module):
         columns = members[0].columns
         missing = self.layout.missing(columns)
         if missing:
-            derived = StateLayout.from_json(members[0].document["layout"]).derived  # the feature's own layout
+            derived = StateLayout.from_json(members[0].document["layout"]).derived_sources  # the feature's own layout
             stored = [s for c in missing for s in derived.get(c, (c,))]
             objects = sorted({c.rsplit(".", 1)[0] for c in stored} - set(self.layout.frames))
             what = f"object(s) {', '.join(objects)}" if objects else f"column(s) {', '.join(missing[:3])}"

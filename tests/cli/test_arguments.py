@@ -103,3 +103,12 @@ def test_a_robot_without_scene_objects_gets_states_without_object_columns(
     assert result.code == 0, result.stderr
     columns = pq.read_table(states).column_names
     assert len(columns) == 2 + 7 + 7 * 12
+
+
+def test_default_in_a_candidate_list_stands_for_the_defaults() -> None:
+    from ferlctl.cli.options import parse_candidates
+    from ferlctl.features.options import DEFAULT_CANDIDATES
+
+    assert parse_candidates("") == DEFAULT_CANDIDATES
+    assert parse_candidates("default, ee_distances") == (*DEFAULT_CANDIDATES, ("ee_distances",))
+    assert parse_candidates("ee_xy+ee_distances,default,ee_xy") == (("ee_xy", "ee_distances"), *DEFAULT_CANDIDATES)

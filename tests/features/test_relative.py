@@ -73,3 +73,32 @@ def test_a_scene_without_the_object_is_refused_naming_it(relative: Path) -> None
     layout = RawStateBuilder(RobotModel.load(), ["human"]).layout
     with pytest.raises(ArtefactError, match=r"needs object\(s\) laptop, which the scene's raw state lacks"):
         build_cost(make_reward([make_term(str(relative), 1.0)]), layout)
+
+
+def test_a_distance_feature_agrees_everywhere_and_is_rotation_invariant(tmp_path: Path) -> None:
+    distances = make_feature(tmp_path / "d", 0, subspace=("ee_distances",))
+    feature = load_feature(distances)
+    assert feature.columns == ["|j2s7s300_link_7.xy-human.xy|", "|j2s7s300_link_7.xy-laptop.xy|"]
+    states = _moved_states(32)
+    applied = apply_feature(feature, states).column("value").to_numpy()
+    (result,), _, _ = evaluate_features([feature], "laptop", states, clip=False)
+    np.testing.assert_allclose(result.values, applied, rtol=1e-6)
+    cost = build_cost(make_reward([make_term(str(distances), 1.0)]), states.layout, dtype=torch.float64)
+    x = torch.as_tensor(states.x).requires_grad_(True)
+    value = cost(x)
+    np.testing.assert_allclose(value.detach().numpy(), applied, rtol=1e-5, atol=1e-6)
+    value.sum().backward()
+    assert x.grad is not None
+    column = {c: i for i, c in enumerate(states.layout.columns)}
+    assert bool((x.grad[:, column["laptop.x"]] != 0).any())
+    assert bool((x.grad[:, column["laptop.z"]] == 0).all())  # a distance over the table plane
+    # turning the end effector and both objects about the vertical axis changes no distance
+    turned = torch.as_tensor(states.x).clone()
+    c, s = np.cos(0.7), np.sin(0.7)
+    for name in ["j2s7s300_link_7", "human", "laptop"]:
+        px, py = turned[:, column[f"{name}.x"]].clone(), turned[:, column[f"{name}.y"]].clone()
+        turned[:, column[f"{name}.x"]], turned[:, column[f"{name}.y"]] = c * px - s * py, s * px + c * py
+    torch.testing.assert_close(cost(turned), value.detach(), rtol=1e-5, atol=1e-6)
+    without = RawStateBuilder(RobotModel.load(), ["laptop"]).layout
+    with pytest.raises(ArtefactError, match=r"needs object\(s\) human, which the scene's raw state lacks"):
+        build_cost(make_reward([make_term(str(distances), 1.0)]), without)

@@ -69,3 +69,46 @@ def test_candidates_expand_per_object_and_unknown_groups_name_the_known() -> Non
     assert bare.expand([("positions",), ("relative:*",)]) == [("positions",)]
     with pytest.raises(FeatureError, match="stand for objects that move, and none does"):
         bare.expand([("relative:*",)])
+
+
+def test_distance_columns_are_planar_norms_in_the_order_asked_for() -> None:
+    q, objects, builder = _states()
+    layout = builder.layout
+    x = builder(q, objects)
+    columns = layout.select(["ee_distances"])
+    assert columns == ["|j2s7s300_link_7.xy-human.xy|", "|j2s7s300_link_7.xy-laptop.xy|"]
+    _, frames = builder.model.frames(q, layout.frames)
+    planar = frames[:, -1:, :2] - objects[:, :, :2]  # (B, objects, xy)
+    expected = torch.linalg.vector_norm(planar, dim=2)
+    assert torch.allclose(layout.picker(columns)(x), expected, rtol=0, atol=1e-9)
+    assert np.allclose(layout.picker(columns).array(x.numpy()), expected.numpy(), rtol=0, atol=1e-9)
+    # any mix of stored, differenced and distance columns keeps the asked-for order
+    mixed = [columns[1], *layout.groups["ee_xy"], columns[0], "j2s7s300_link_7.z-human.z"]
+    picked = layout.picker(mixed)(x)
+    assert torch.equal(picked[:, 1:3], x[:, [layout.columns.index(c) for c in mixed[1:3]]])
+    assert torch.allclose(picked[:, [0, 3]], expected[:, [1, 0]], rtol=0, atol=1e-9)
+    assert torch.equal(picked[:, 4], frames[:, -1, 2] - objects[:, 0, 2])
+
+
+def test_distance_gradient_is_finite_over_the_object_and_unit_length_elsewhere() -> None:
+    q, objects, builder = _states(4)
+    layout = builder.layout
+    x = builder(q, objects).detach()
+    over = x.clone()
+    ee_xy = [layout.columns.index(c) for c in layout.groups["ee_xy"]]
+    over[0, ee_xy] = over[0, [layout.columns.index("laptop.x"), layout.columns.index("laptop.y")]]
+    over.requires_grad_(True)
+    layout.picker(["|j2s7s300_link_7.xy-laptop.xy|"])(over).sum().backward()
+    assert over.grad is not None
+    assert bool(torch.isfinite(over.grad).all())
+    assert torch.allclose(over.grad[1:, ee_xy].norm(dim=1), torch.ones(3, dtype=torch.float64))
+
+
+def test_distances_need_objects_and_are_a_candidate_only_with_them() -> None:
+    layout = _states()[2].layout
+    assert layout.expand([("ee_xy",), ("ee_distances",)], objects=[]) == [("ee_xy",), ("ee_distances",)]
+    bare = RawStateBuilder(RobotModel.load(), []).layout
+    assert "ee_distances" not in bare.derived_groups
+    assert bare.expand([("ee_xy",), ("ee_distances",)]) == [("ee_xy",)]
+    with pytest.raises(FeatureError, match="ee_distances needs scene objects"):
+        bare.expand([("ee_distances",)])
