@@ -68,7 +68,9 @@ empty :=
 space := $(empty) $(empty)
 # 0-9,12 -> 0 1 2 ... 9 12
 expand_seeds = $(foreach x,$(subst $(comma), ,$1),$(if $(findstring -,$x),$(shell seq $(subst -, ,$x)),$x))
-# $(call stamp,FILE,CONTENT): write CONTENT to FILE only if it differs (content must not hold ').
+# $(call sq,TEXT): TEXT for the inside of a single-quoted shell word (a note may say "the lab's")
+sq = $(subst ','\'',$1)
+# $(call stamp,FILE,CONTENT): write CONTENT to FILE only if it differs.
 # Under make -n nothing is written: a stamp that would change becomes a forced target instead, so
 # the dry run lists exactly what a real run would rebuild.
 _flags := $(firstword $(MAKEFLAGS))
@@ -76,10 +78,10 @@ dry_run := $(if $(findstring -,$(_flags))$(findstring =,$(_flags)),,$(findstring
 # goals that build nothing record nothing either
 _quiet_goals := list-targets list-prepare list-reward-targets help
 dry_run := $(or $(dry_run),$(if $(MAKECMDGOALS),$(if $(filter-out $(_quiet_goals),$(MAKECMDGOALS)),,yes)))
-_stamp_differs = $(shell [ "$$(cat '$1' 2>/dev/null)" = '$(strip $2)' ] || echo yes)
+_stamp_differs = $(shell [ "$$(cat '$1' 2>/dev/null)" = '$(call sq,$(strip $2))' ] || echo yes)
 stamp = $(if $(dry_run),$(if $(call _stamp_differs,$1,$2),$(eval _changed_stamps += $1)),$(shell \
-  mkdir -p $(dir $1) && if [ "$$(cat '$1' 2>/dev/null)" != '$(strip $2)' ]; then \
-  printf '%s\n' '$(strip $2)' > '$1.tmp' && mv '$1.tmp' '$1'; fi))
+  mkdir -p $(dir $1) && if [ "$$(cat '$1' 2>/dev/null)" != '$(call sq,$(strip $2))' ]; then \
+  printf '%s\n' '$(call sq,$(strip $2))' > '$1.tmp' && mv '$1.tmp' '$1'; fi))
 # recipe-time (make -j is not visible to make 4.3 while it parses): --threads 1 under -jN, N > 1
 jobs_threads = $$(case " $$MAKEFLAGS " in *" -j1 "*) ;; *" -j"*) echo --threads 1;; esac)
 threads_arg = $(if $(THREADS),--threads $(THREADS),$(jobs_threads))
@@ -186,8 +188,8 @@ $(call stamp,$(RUNS)/index.params,$(foreach st,$(STUDIES),$(st):$(call gt_of,$(s
 $(RUNS)/index.html: $(report_targets) $(foreach st,$(STUDIES),$(RUNS)/$(st)/subspace-tally.json) \
   $(RUNS)/index.params $(SCRIPTS)/paper_index.py
 	$(PYTHON) $(SCRIPTS)/paper_index.py --runs $(RUNS) \
-	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$($(st).note)') \
-	  $(foreach link,$(INDEX_LINKS),--link '$(subst _, ,$(link))') -o $@
+	  $(foreach st,$(STUDIES),--study '$(st)|$(call gt_of,$(st))|$(call recording_of,$(st))|$(call sq,$($(st).note))') \
+	  $(foreach link,$(INDEX_LINKS),--link '$(call sq,$(subst _, ,$(link)))') -o $@
 
 # under make -n, a stamp that would change is a forced target; files that add stamps after this one
 # (experiments/rewards.mk) end with $(eval $(forced_stamps)) too

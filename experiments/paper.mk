@@ -13,7 +13,8 @@ DATA ?= ../shared/data/ferl
 SCENES ?= $(_paper_dir)../examples/scenes
 
 # the shared real traces (rosbag2 recordings of the published FERL traces)
-STUDIES ?= laptop coffee proxemics between_objects between_objects_rated table
+STUDIES ?= laptop coffee proxemics between_objects between_objects_rated between_objects_distances \
+  between_objects_rated_distances table
 laptop.recording ?= $(DATA)/ros2/laptop
 laptop.scene ?= $(SCENES)/laptop.yaml
 coffee.recording ?= $(DATA)/ros2/coffee
@@ -29,6 +30,18 @@ between_objects_rated.recording ?= $(DATA)/ros2/betweenobjects
 between_objects_rated.scene ?= $(SCENES)/between_objects.yaml
 between_objects_rated.rate ?= yes
 between_objects_rated.note ?= with start/end ratings (0-10) of every trace from a simulated rater: the ground truth at its first and last state, rounded (ferlctl rate)
+# the same two on the EE's distances to the objects (README "learn-feature")
+between_objects_distances.gt ?= between_objects
+between_objects_distances.recording ?= $(DATA)/ros2/betweenobjects
+between_objects_distances.scene ?= $(SCENES)/between_objects.yaml
+between_objects_distances.subspace ?= ee_distances
+between_objects_distances.note ?= unrated, on ee_distances (the end effector distance to each object over the table plane)
+between_objects_rated_distances.gt ?= between_objects
+between_objects_rated_distances.recording ?= $(DATA)/ros2/betweenobjects
+between_objects_rated_distances.scene ?= $(SCENES)/between_objects.yaml
+between_objects_rated_distances.rate ?= yes
+between_objects_rated_distances.subspace ?= ee_distances
+between_objects_rated_distances.note ?= rated (ferlctl rate), on ee_distances
 # the simulated teacher of the table feature: 20 traces, seed 0
 table.recording ?=
 table.scene ?= $(SCENES)/laptop.yaml

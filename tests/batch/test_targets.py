@@ -54,3 +54,16 @@ def test_unknown_batch_settings_are_refused_in_one_line(tmp_path: Path) -> None:
     args = ["-s", "-f", "experiments/paper.mk", f"RUNS={tmp_path}", "list-targets"]
     assert "GRAIN=foo: choose ensemble or seed" in make(*args, "GRAIN=foo", check=False)
     assert "PAPER_36D=maybe: choose yes or no" in make(*args, "PAPER_36D=maybe", check=False)
+
+
+def test_a_note_may_hold_a_quote(tmp_path: Path) -> None:
+    config = tmp_path / "lab.mk"
+    note = "the lab's table traces"
+    config.write_text(f"STUDIES = sim\nsim.gt = table\nsim.recording =\nsim.note = {note}\n")
+    runs = tmp_path / "runs"
+    args = ["-f", "experiments/paper.mk", f"RUNS={runs}", f"CONFIG={config}", "PAPER_36D=no"]
+    out = make(*args, str(runs / "index.params"))
+    assert "rror" not in out
+    assert (runs / "index.params").read_text() == f"sim:table:{note.replace(' ', '_')}\n"
+    dry = make("-n", *args, "paper-features")
+    assert "/sim/simulated.mcap|the lab'\\''s table traces'" in dry  # one shell word, the quote escaped
