@@ -63,6 +63,7 @@ class Config:
     test: int = 10_000
     bootstrap: bool = False
     pool: float = 0.1
+    away_from_traces: bool = True  # suggest-starts' default; False: --anywhere (the first pick is the best score)
     score_on: str = "above_table"  # or "all": the test states the checks use
     subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
     arms: tuple[str, ...] = ARMS
@@ -174,7 +175,13 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
             elif arm == "own":
                 simulate_recording(recording, model, scene, gt, k, seed=1000 * seed + count)
             else:
-                options = SuggestOptions(k=k, score=StartScore(arm), pool=config.pool, seed=1000 * seed + count)
+                options = SuggestOptions(
+                    k=k,
+                    score=StartScore(arm),
+                    pool=config.pool,
+                    seed=1000 * seed + count,
+                    away_from_traces=config.away_from_traces,
+                )
                 suggestion = suggest_starts(learned["ensemble"], candidates, options, {})
                 starts_path = work / f"round-{count}.starts.parquet"
                 write_table(starts_path, suggestion.table, suggestion.metadata)
@@ -409,6 +416,9 @@ def main() -> None:
     for name in ("start", "round", "total", "members", "epochs", "candidates", "test"):
         parser.add_argument(f"--{name}", type=int, default=getattr(defaults, name))
     parser.add_argument("--pool", type=float, default=defaults.pool)
+    parser.add_argument(
+        "--anywhere", action="store_true", help="suggest-starts --anywhere: do not spread the picks from the traces"
+    )
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
     parser.add_argument("--subspace", default=defaults.subspace, help="column groups joined by +, or auto")
@@ -421,6 +431,7 @@ def main() -> None:
         **{n: getattr(args, n) for n in ("start", "round", "total", "members", "epochs", "candidates", "test")},
         bootstrap=args.bootstrap,
         pool=args.pool,
+        away_from_traces=not args.anywhere,
         score_on=args.score_on,
         subspace=args.subspace,
     )

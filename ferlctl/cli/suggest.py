@@ -38,6 +38,14 @@ def suggest_starts(
         float, typer.Option(metavar="FRACTION", help="Spread the picks over this top fraction of the candidates.")
     ] = _SUGGEST.pool,
     seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the random score.")] = _SUGGEST.seed,
+    away_from_traces: Annotated[
+        bool,
+        typer.Option(
+            "--away-from-traces/--anywhere",
+            help="Spread the picks from the ensemble's training traces as well as from each other "
+            "(needs their states file where it was; never for random).",
+        ),
+    ] = _SUGGEST.away_from_traces,
     figure: Annotated[
         Path | None, typer.Option(metavar="FILE", help="Figure page to write (default: the output with .html).")
     ] = None,
@@ -48,7 +56,7 @@ def suggest_starts(
     from ferlctl.cli import display
     from ferlctl.runtime import set_threads
 
-    options = SuggestOptions(k=k, score=score, pool=pool, seed=seed)
+    options = SuggestOptions(k=k, score=score, pool=pool, seed=seed, away_from_traces=away_from_traces)
     page = figure if figure is not None else output.with_suffix(".html")
     claim(output, "ferlctl.suggest-starts", [feature_dir, candidates], force=force)
     from ferlctl.features.suggest import suggest_starts as run_suggest
@@ -74,3 +82,12 @@ def suggest_starts(
         ),
         right=("rank", "score", "disagreement", "mean", "EE x", "EE y", "EE z"),
     )
+    if (
+        away_from_traces
+        and score is not StartScore.random
+        and suggestion.metadata["starts"]["away_from_traces"] is None
+    ):
+        display.out.print(
+            "note: the ensemble's training states are not where they were (moved or changed), so the picks are "
+            "spread from each other only"
+        )

@@ -10,8 +10,11 @@ learned feature off 0 around them (laptop, 10 seeds, 6 traces, test states above
 against 0.010 from the teacher's own starts). So the default weighs the disagreement by the members'
 mean, asking where they disagree and expect the feature (0.0063). The k picks are spread over the
 top-scoring candidates by greedy farthest-point choice on the end effector's position, so that one
-round does not ask k times for nearly the same trace. Out: the picks as a starts Parquet (which
-``simulate_recording`` and a lab's teaching session start from) and an HTML figure.
+round does not ask k times for nearly the same trace; by default the first pick is also the one
+farthest from the ensemble's training traces, so that a round does not ask for a trace where one is
+already (proxemics, 10 seeds: 5 suggested traces then reach what 10 of the teacher's own give, against
+7 without). Out: the picks as a starts Parquet (which ``simulate_recording`` and a lab's teaching
+session start from) and an HTML figure.
 """
 
 from __future__ import annotations
@@ -113,13 +116,21 @@ def start_scores(values: np.ndarray, score: StartScore, seed: int) -> dict[str, 
     return {"score": chosen, "disagreement": spread, "mean": mean}
 
 
-def spread_picks(scores: np.ndarray, points: np.ndarray, k: int, pool: float) -> np.ndarray:
-    """k candidates in pick order: the best score first, then each time the one of the top ``pool`` fraction
-    farthest from those already picked (greedy farthest-point on ``points``)."""
+def spread_picks(
+    scores: np.ndarray, points: np.ndarray, k: int, pool: float, taught: np.ndarray | None = None
+) -> np.ndarray:
+    """k candidates in pick order from the top ``pool`` fraction by score, each the one farthest from those
+    already picked (greedy farthest-point on ``points``). The first is the best score, or with ``taught``
+    (points of the training traces, (M, 3)) the one farthest from them."""
     order = np.argsort(-scores, kind="stable")
     top = order[: max(k, math.ceil(pool * len(scores)))]
-    chosen = [0]
-    distance = np.linalg.norm(points[top] - points[top[0]], axis=1)
+    if taught is None or not len(taught):
+        chosen = [0]
+        distance = np.linalg.norm(points[top] - points[top[0]], axis=1)
+    else:
+        distance = np.linalg.norm(points[top][:, None, :] - taught[None, :, :], axis=2).min(axis=1)
+        chosen = [int(np.argmax(distance))]
+        distance = np.minimum(distance, np.linalg.norm(points[top] - points[top[chosen[0]]], axis=1))
     for _ in range(k - 1):
         distance[chosen] = -1.0
         chosen.append(int(np.argmax(distance)))
@@ -170,7 +181,8 @@ def suggest_starts(
     points = candidates.select([f"{ee}.{a}" for a in "xyz"])
     values = normalised_values(features, candidates)
     scores = start_scores(values, options.score, options.seed)
-    picks = spread_picks(scores["score"], points, options.k, options.pool)
+    taught = _taught(features) if options.away_from_traces and options.score is not StartScore.random else None
+    picks = spread_picks(scores["score"], points, options.k, options.pool, taught)
     progress.advance(1)
     columns: dict[str, Any] = {
         "rank": pa.array(np.arange(1, len(picks) + 1, dtype=np.int32)),
@@ -195,11 +207,19 @@ def suggest_starts(
             "units": "rad",
             "ee_frame": ee,
             "normalisation": "each member min-max over the candidates",
+            # states of the training traces the picks were spread from (None: not asked, or not found)
+            "away_from_traces": None if taught is None else {"states": len(taught)},
             "scores": {name: _summary(values_) for name, values_ in scores.items()},
         },
         "provenance": record,
     }
     return Suggestion(table, metadata, points, scores, picks, candidates, features)
+
+
+def _taught(features: list[LoadedFeature]) -> np.ndarray | None:
+    """EE positions of every state of the ensemble's training traces, or None when their states file is gone."""
+    lines = _traces(features)
+    return np.concatenate(lines) if lines else None
 
 
 def _summary(values: np.ndarray) -> dict[str, float]:

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from ferlctl.artefacts import artefact_kind, provenance, write_table
 from ferlctl.evaluate import testset
+from ferlctl.evaluate.scoring import training_traces
+from ferlctl.features.store import load_features
 from ferlctl.features.suggest import read_starts
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.recordings import IngestOptions, ingest
@@ -38,8 +41,22 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
     doc = validate_artefact(out, "starts.schema.json")
     table = pq.read_table(out).to_pandas()
     assert list(table["rank"]) == [1, 2, 3]
-    assert table["score"].iloc[0] == doc["starts"]["scores"]["score"]["max"]  # type: ignore[index]
     assert table["candidate"].nunique() == 3
+    assert doc["starts"]["away_from_traces"]["states"] > 0  # type: ignore[index]
+    anywhere = run_cli(*args[:-2], "--anywhere", "-o", tmp_path / "anywhere.parquet")
+    assert anywhere.code == 0, anywhere.stderr
+    plain = validate_artefact(tmp_path / "anywhere.parquet", "starts.schema.json")
+    assert plain["starts"]["away_from_traces"] is None  # type: ignore[index]
+    best = pq.read_table(tmp_path / "anywhere.parquet").column("score")[0].as_py()
+    assert best == plain["starts"]["scores"]["score"]["max"]  # type: ignore[index]  # the best score first
+    taught = np.concatenate(training_traces(load_features([chain["ensemble"]])[0]) or [])
+    assert len(taught) == doc["starts"]["away_from_traces"]["states"]  # type: ignore[index]  # the members' traces, once each
+
+    def gap(path: Path) -> float:  # the first pick's distance to the nearest training state
+        first = pq.read_table(path).to_pandas()[["ee.x", "ee.y", "ee.z"]].to_numpy()[0]
+        return float(np.linalg.norm(taught - first, axis=1).min())
+
+    assert gap(out) >= gap(tmp_path / "anywhere.parquet")
     assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
     assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
     recording = tmp_path / "asked.mcap"  # what `simulate traces --starts OUT -n 2` does (the CLI: the slow test)

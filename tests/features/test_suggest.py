@@ -65,6 +65,18 @@ def test_picks_spread_over_the_top_candidates() -> None:
     assert top[0] == 0
     assert set(top) == {0, 1, 2}
     assert len(set(spread_picks(np.ones(100), np.zeros((100, 3)), 5, pool=1.0))) == 5  # duplicates: still 5 picks
+    # a trace already through the near cluster: the first pick is the pool's farthest from it, the next the
+    # farthest from it and the trace
+    taught = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    away = spread_picks(scores, points, 2, pool=1.0, taught=taught)
+    assert away[0] >= 50
+    assert np.linalg.norm(points[away[0]] - taught, axis=1).min() == pytest.approx(
+        np.linalg.norm(points[:, None] - taught[None], axis=2).min(axis=1).max()
+    )
+    assert away[1] >= 50  # the near cluster is where the trace already is
+    assert np.array_equal(
+        spread_picks(scores, points, 3, pool=1.0, taught=np.empty((0, 3))), spread_picks(scores, points, 3, pool=1.0)
+    )
 
 
 def test_starts_files(tmp_path: Path) -> None:
