@@ -63,7 +63,7 @@ class Config:
     test: int = 10_000
     bootstrap: bool = False
     pool: float = 0.1
-    away_from_traces: bool = True  # suggest-starts' default; False: --anywhere (the first pick is the best score)
+    away_from_traces: bool = False  # True: suggest-starts --away-from-traces (picks spread from the traces too)
     score_on: str = "above_table"  # or "all": the test states the checks use
     subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
     arms: tuple[str, ...] = ARMS
@@ -417,7 +417,9 @@ def main() -> None:
         parser.add_argument(f"--{name}", type=int, default=getattr(defaults, name))
     parser.add_argument("--pool", type=float, default=defaults.pool)
     parser.add_argument(
-        "--anywhere", action="store_true", help="suggest-starts --anywhere: do not spread the picks from the traces"
+        "--away-from-traces",
+        action="store_true",
+        help="suggest-starts --away-from-traces: picks spread from the traces",
     )
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
@@ -431,7 +433,7 @@ def main() -> None:
         **{n: getattr(args, n) for n in ("start", "round", "total", "members", "epochs", "candidates", "test")},
         bootstrap=args.bootstrap,
         pool=args.pool,
-        away_from_traces=not args.anywhere,
+        away_from_traces=args.away_from_traces,
         score_on=args.score_on,
         subspace=args.subspace,
     )

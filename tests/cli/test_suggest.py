@@ -42,21 +42,20 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
     table = pq.read_table(out).to_pandas()
     assert list(table["rank"]) == [1, 2, 3]
     assert table["candidate"].nunique() == 3
-    assert doc["starts"]["away_from_traces"]["states"] > 0  # type: ignore[index]
-    anywhere = run_cli(*args[:-2], "--anywhere", "-o", tmp_path / "anywhere.parquet")
-    assert anywhere.code == 0, anywhere.stderr
-    plain = validate_artefact(tmp_path / "anywhere.parquet", "starts.schema.json")
-    assert plain["starts"]["away_from_traces"] is None  # type: ignore[index]
-    best = pq.read_table(tmp_path / "anywhere.parquet").column("score")[0].as_py()
-    assert best == plain["starts"]["scores"]["score"]["max"]  # type: ignore[index]  # the best score first
+    assert doc["starts"]["away_from_traces"] is None  # type: ignore[index]
+    assert table["score"].iloc[0] == doc["starts"]["scores"]["score"]["max"]  # type: ignore[index]  # best first
+    away_path = tmp_path / "away.parquet"
+    away = run_cli(*args[:-2], "--away-from-traces", "-o", away_path)
+    assert away.code == 0, away.stderr
+    spread = validate_artefact(away_path, "starts.schema.json")
     taught = np.concatenate(training_traces(load_features([chain["ensemble"]])[0]) or [])
-    assert len(taught) == doc["starts"]["away_from_traces"]["states"]  # type: ignore[index]  # the members' traces, once each
+    assert len(taught) == spread["starts"]["away_from_traces"]["states"]  # type: ignore[index]  # the members' traces, once each
 
     def gap(path: Path) -> float:  # the first pick's distance to the nearest training state
         first = pq.read_table(path).to_pandas()[["ee.x", "ee.y", "ee.z"]].to_numpy()[0]
         return float(np.linalg.norm(taught - first, axis=1).min())
 
-    assert gap(out) >= gap(tmp_path / "anywhere.parquet")
+    assert gap(away_path) >= gap(out)
     assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
     assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
     recording = tmp_path / "asked.mcap"  # what `simulate traces --starts OUT -n 2` does (the CLI: the slow test)
