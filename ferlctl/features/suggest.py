@@ -150,10 +150,12 @@ class Suggestion:
     picks: np.ndarray
     candidates: States
     features: list[LoadedFeature]
+    traces: list[np.ndarray] | None = None  # the training traces' EE paths, when already read
 
     def page(self) -> str:
         """The figure page (drawn on demand: a study loop needs only the table)."""
-        return starts_page(self.points, self.scores, self.picks, self.candidates, self.features, self.metadata)
+        traces = _traces(self.features) if self.traces is None else self.traces
+        return starts_page(self.points, self.scores, self.picks, self.candidates, traces, self.metadata)
 
 
 def suggest_starts(
@@ -181,7 +183,8 @@ def suggest_starts(
     points = candidates.select([f"{ee}.{a}" for a in "xyz"])
     values = normalised_values(features, candidates)
     scores = start_scores(values, options.score, options.seed)
-    taught = _taught(features) if options.away_from_traces and options.score is not StartScore.random else None
+    traces = _traces(features) if options.away_from_traces and options.score is not StartScore.random else None
+    taught = np.concatenate(traces) if traces else None  # None: not asked, or the states file is gone
     picks = spread_picks(scores["score"], points, options.k, options.pool, taught)
     progress.advance(1)
     columns: dict[str, Any] = {
@@ -213,13 +216,7 @@ def suggest_starts(
         },
         "provenance": record,
     }
-    return Suggestion(table, metadata, points, scores, picks, candidates, features)
-
-
-def _taught(features: list[LoadedFeature]) -> np.ndarray | None:
-    """EE positions of every state of the ensemble's training traces, or None when their states file is gone."""
-    lines = _traces(features)
-    return np.concatenate(lines) if lines else None
+    return Suggestion(table, metadata, points, scores, picks, candidates, features, traces)
 
 
 def _summary(values: np.ndarray) -> dict[str, float]:
@@ -291,14 +288,20 @@ def starts_page(
     scores: dict[str, np.ndarray],
     picks: np.ndarray,
     candidates: States,
-    features: list[LoadedFeature],
+    traces: list[np.ndarray],
     metadata: dict[str, Any],
 ) -> str:
     """One self-contained page: the figure, the picks, and where they came from."""
     from ferlctl.evaluate.report import scene_objects
 
     starts, record = metadata["starts"], metadata["provenance"]
-    image = starts_figure(points, scores["score"], picks, scene_objects(candidates), _traces(features), starts["score"])
+    image = starts_figure(points, scores["score"], picks, scene_objects(candidates), traces, starts["score"])
+    first = (
+        "the farthest from the ensemble's training traces first, then each the one farthest from those and the "
+        "picks before"
+        if starts.get("away_from_traces")
+        else "the best first, then each the one farthest from those before"
+    )
     rows = "".join(
         f"<tr><td>{rank}</td><td>{pick}</td><td>{scores['score'][pick]:.4f}</td>"
         f"<td>{scores['disagreement'][pick]:.4f}</td><td>{scores['mean'][pick]:.4f}</td>"
@@ -325,13 +328,13 @@ img {{ max-width: 100%; }} .note {{ font-size: 0.9rem; color: #555; }}
 </style></head>
 <body>
 <h1>Suggested trace starts ({html.escape(starts["score"])})</h1>
-<p class="note">{len(features)} member(s) scored {starts["candidates"]["states"]} candidate states; each member's
-output was min-max normalised over the candidates (a feature means the same up to monotone rescaling). Disagreement:
-the standard deviation of the members' values; weighted: disagreement &times; mean; confusion: 0.5 - |mean - 0.5|;
-optimistic: mean + disagreement.
+<p class="note">{len(starts["members"])} member(s) scored {starts["candidates"]["states"]} candidate states; each
+member's output was min-max normalised over the candidates (a feature means the same up to monotone rescaling).
+Disagreement: the standard deviation of the members' values; weighted: disagreement &times; mean;
+confusion: 0.5 - |mean - 0.5|; optimistic: mean + disagreement.
 The {len(picks)} picks (circled,
-numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: the best first, then each
-the one farthest from those before (end-effector position). Red: the ensemble's training traces (dot at the
+numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: {first}
+(end-effector position). Red: the ensemble's training traces (dot at the
 start).</p>
 <figure><img alt="candidates coloured by score, picks numbered" src="data:image/png;base64,{image}"></figure>
 <table><tr><th>rank</th><th>candidate</th><th>score</th><th>disagreement</th><th>mean</th>

@@ -117,6 +117,8 @@ class StateLayout:
         unknown = [g for g in groups if g not in known]
         if unknown:
             msg = f"unknown column group(s) {', '.join(unknown)}; known: {', '.join(known)}"
+            if not self.objects:
+                msg += f" ({EE_DISTANCES} and the relative groups need scene objects, and these states have none)"
             raise FeatureError(msg)
         chosen = {c for g in groups for c in known[g]}
         return [c for c in [*self.columns, *self.derived_sources] if c in chosen]
@@ -169,14 +171,14 @@ class StateLayout:
             raise FeatureError(msg)
         index = {c: i for i, c in enumerate(self.columns)}
         derived, distances = self.derived, self.distances
-        linear = [c for c in columns if c not in distances]
-        sources = [derived.get(c, (c, None)) for c in linear]
-        pairs = [distances[c] for c in columns if c in distances]
+        linear = [i for i, c in enumerate(columns) if c not in distances]
+        planar = [i for i, c in enumerate(columns) if c in distances]
+        sources = [derived.get(columns[i], (columns[i], None)) for i in linear]
         return ColumnPicker(
             [index[a] for a, _ in sources],
             [-1 if b is None else index[b] for _, b in sources],
-            [[index[c] for c in (*a, *b)] for a, b in pairs],
-            [columns.index(c) for c in [*linear, *(c for c in columns if c in distances)]],
+            [[index[c] for pair in distances[columns[i]] for c in pair] for i in planar],
+            linear + planar,
         )
 
     def to_json(self) -> dict[str, Any]:

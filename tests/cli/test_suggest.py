@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +58,8 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
         return float(np.linalg.norm(taught - first, axis=1).min())
 
     assert gap(away_path) >= gap(out)
+    assert "farthest from the ensemble's training traces first" in away_path.with_suffix(".html").read_text()
+    assert "the best first" in (tmp_path / "starts.html").read_text()
     assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
     assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
     recording = tmp_path / "asked.mcap"  # what `simulate traces --starts OUT -n 2` does (the CLI: the slow test)
@@ -86,6 +90,19 @@ def test_reruns_and_bad_requests(chain: dict[str, Path], candidates: Path, tmp_p
     assert "start and end rated" in taught.stdout
     out.unlink()
     (tmp_path / "s.html").unlink()
+
+    moved = tmp_path / "moved"  # an ensemble whose training states are no longer where it read them
+    shutil.copytree(chain["ensemble"], moved)
+    for document in moved.glob("seed-*/feature.json"):
+        feature = json.loads(document.read_text())
+        feature["provenance"]["inputs"][0]["path"] = str(tmp_path / "gone.parquet")
+        document.write_text(json.dumps(feature))
+    away = run_cli(
+        "suggest-starts", moved, "--candidates", candidates, "--away-from-traces", "-o", tmp_path / "m.parquet"
+    )
+    assert away.code == 0, away.stderr
+    assert "spread from each other only" in away.stdout
+    assert validate_artefact(tmp_path / "m.parquet", "starts.schema.json")["starts"]["away_from_traces"] is None  # type: ignore[index]
 
     member = chain["ensemble"] / "seed-0"
     single = run_cli("suggest-starts", member, "--candidates", candidates, "-o", out)

@@ -112,3 +112,5 @@ def test_distances_need_objects_and_are_a_candidate_only_with_them() -> None:
     assert bare.expand([("ee_xy",), ("ee_distances",)]) == [("ee_xy",)]
     with pytest.raises(FeatureError, match="ee_distances needs scene objects"):
         bare.expand([("ee_distances",)])
+    with pytest.raises(FeatureError, match="need scene objects, and these states have none"):
+        bare.select(["ee_distances"])
