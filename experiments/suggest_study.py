@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from ferlctl.features.options import SuggestOptions
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "scenes" / "laptop.yaml"
 #: own: the teacher picks each next start itself (a random state where the feature is high); diverse: the
@@ -46,6 +48,9 @@ ARMS = ("own", "diverse", "weighted", "disagreement", "confusion", "optimistic",
 SUBSETS = ("all", "above_table")  # score_feature's test-state subsets
 CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test set's draw
 TEST_SEED = 0
+
+
+UNUSED_BY_TEACHER = ("pool", "away_from_traces")  # suggest-starts settings: the teacher's own starts ignore them
 
 
 @dataclass(frozen=True)
@@ -62,15 +67,20 @@ class Config:
     candidates: int = 2000
     test: int = 10_000
     bootstrap: bool = False
-    pool: float = 0.1
-    away_from_traces: bool = False  # True: suggest-starts --away-from-traces (picks spread from the traces too)
+    pool: float = SuggestOptions.pool
+    away_from_traces: bool = SuggestOptions.away_from_traces  # False: suggest-starts --anywhere (the best first)
     score_on: str = "above_table"  # or "all": the test states the checks use
     subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
     arms: tuple[str, ...] = ARMS
 
     def key(self, gt: str, seed: int, arm: str) -> str:
-        """Cache name of one (ground truth, seed, arm) under these settings."""
-        fields = {k: v for k, v in asdict(self).items() if k not in ("gts", "seeds", "arms")}
+        """Cache name of one (ground truth, seed, arm) under the settings the arm uses, so that the baselines are
+        shared by studies that vary only suggest-starts' settings."""
+        # random candidates never spread from the traces, and one pick a round is the best whatever the pool
+        unused_by_random = UNUSED_BY_TEACHER if self.round == 1 else ("away_from_traces",)
+        unused = {"own": UNUSED_BY_TEACHER, "diverse": UNUSED_BY_TEACHER, "random": unused_by_random}
+        ignored = ("gts", "seeds", "arms", *unused.get(arm, ()))
+        fields = {k: v for k, v in asdict(self).items() if k not in ignored}
         digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
         return f"{gt}-{seed}-{arm}-{digest}.json"
 
@@ -147,7 +157,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
 
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.evaluate.testset import testset_states
-    from ferlctl.features.options import StartScore, SuggestOptions
+    from ferlctl.features.options import StartScore
     from ferlctl.features.suggest import read_starts, suggest_starts
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import load_scene
@@ -416,10 +426,18 @@ def main() -> None:
     for name in ("start", "round", "total", "members", "epochs", "candidates", "test"):
         parser.add_argument(f"--{name}", type=int, default=getattr(defaults, name))
     parser.add_argument("--pool", type=float, default=defaults.pool)
-    parser.add_argument(
+    spread = parser.add_mutually_exclusive_group()
+    spread.add_argument(
         "--away-from-traces",
         action="store_true",
-        help="suggest-starts --away-from-traces: picks spread from the traces",
+        default=defaults.away_from_traces,
+        help="suggest-starts --away-from-traces: picks spread from the traces (the default)",
+    )
+    spread.add_argument(
+        "--anywhere",
+        dest="away_from_traces",
+        action="store_false",
+        help="suggest-starts --anywhere: the best candidate first",
     )
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")

@@ -43,7 +43,7 @@ def suggest_starts(
         typer.Option(
             "--away-from-traces/--anywhere",
             help="Spread the picks from the ensemble's training traces as well as from each other "
-            "(needs their states file where it was; never for random). Default: the best candidate first.",
+            "(needs their states file where it was; never for random). --anywhere: the best candidate first.",
         ),
     ] = _SUGGEST.away_from_traces,
     figure: Annotated[

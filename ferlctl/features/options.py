@@ -123,9 +123,9 @@ class SuggestOptions:
 
     k: int = 5
     score: StartScore = StartScore.weighted  # plain disagreement asks where the feature is 0 (see the README)
-    pool: float = 0.1  # the k picks spread over this top fraction of the candidates (at least k of them)
+    pool: float = 0.05  # the k picks spread over this top fraction of the candidates (at least k of them)
     seed: int = 0  # the random score's draw
-    away_from_traces: bool = False  # spread the picks from the ensemble's training traces too (not random's)
+    away_from_traces: bool = True  # spread the picks from the ensemble's training traces too (not random's)
 
     def __post_init__(self) -> None:
         if self.k < 1:

@@ -10,9 +10,11 @@ learned feature off 0 around them (laptop, 10 seeds, 6 traces, test states above
 against 0.010 from the teacher's own starts). So the default weighs the disagreement by the members'
 mean, asking where they disagree and expect the feature (0.0063). The k picks are spread over the
 top-scoring candidates by greedy farthest-point choice on the end effector's position, so that one
-round does not ask k times for nearly the same trace. With ``away_from_traces`` the first pick is
-instead the top pool's farthest from the ensemble's training traces, so that a round does not ask for
-a trace where one is already: it helps proxemics and costs laptop (README), so it is not the default.
+round does not ask k times for nearly the same trace. By default (``away_from_traces``) the first pick
+is the top pool's farthest from the ensemble's training traces, so that a round does not ask for a
+trace where one is already: with the top 5 % as the pool, this is what makes proxemics learn from 6
+traces what random starts teach in 10, and laptop keeps its gain (README); without it the first pick
+is the best score.
 Out: the picks as a starts Parquet (which ``simulate_recording`` and a lab's teaching session start
 from) and an HTML figure.
 """

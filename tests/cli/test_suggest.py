@@ -44,22 +44,22 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
     table = pq.read_table(out).to_pandas()
     assert list(table["rank"]) == [1, 2, 3]
     assert table["candidate"].nunique() == 3
-    assert doc["starts"]["away_from_traces"] is None  # type: ignore[index]
-    assert table["score"].iloc[0] == doc["starts"]["scores"]["score"]["max"]  # type: ignore[index]  # best first
-    away_path = tmp_path / "away.parquet"
-    away = run_cli(*args[:-2], "--away-from-traces", "-o", away_path)
-    assert away.code == 0, away.stderr
-    spread = validate_artefact(away_path, "starts.schema.json")
     taught = np.concatenate(training_traces(load_features([chain["ensemble"]])[0]) or [])
-    assert len(taught) == spread["starts"]["away_from_traces"]["states"]  # type: ignore[index]  # the members' traces, once each
+    assert len(taught) == doc["starts"]["away_from_traces"]["states"]  # type: ignore[index]  # the members' traces, once each
+    best_path = tmp_path / "best.parquet"
+    best = run_cli(*args[:-2], "--anywhere", "-o", best_path)
+    assert best.code == 0, best.stderr
+    anywhere = validate_artefact(best_path, "starts.schema.json")
+    assert anywhere["starts"]["away_from_traces"] is None  # type: ignore[index]
+    assert pq.read_table(best_path).column("score")[0].as_py() == anywhere["starts"]["scores"]["score"]["max"]  # type: ignore[index]
 
     def gap(path: Path) -> float:  # the first pick's distance to the nearest training state
         first = pq.read_table(path).to_pandas()[["ee.x", "ee.y", "ee.z"]].to_numpy()[0]
         return float(np.linalg.norm(taught - first, axis=1).min())
 
-    assert gap(away_path) >= gap(out)
-    assert "farthest from the ensemble's training traces first" in away_path.with_suffix(".html").read_text()
-    assert "the best first" in (tmp_path / "starts.html").read_text()
+    assert gap(out) >= gap(best_path)
+    assert "farthest from the ensemble's training traces first" in (tmp_path / "starts.html").read_text()
+    assert "the best first" in best_path.with_suffix(".html").read_text()
     assert "data:image/png;base64," in (tmp_path / "starts.html").read_text()
     assert artefact_kind(tmp_path / "starts.html") == "ferlctl.starts-figure"  # so a rerun may replace it
     recording = tmp_path / "asked.mcap"  # what `simulate traces --starts OUT -n 2` does (the CLI: the slow test)
@@ -97,9 +97,7 @@ def test_reruns_and_bad_requests(chain: dict[str, Path], candidates: Path, tmp_p
         feature = json.loads(document.read_text())
         feature["provenance"]["inputs"][0]["path"] = str(tmp_path / "gone.parquet")
         document.write_text(json.dumps(feature))
-    away = run_cli(
-        "suggest-starts", moved, "--candidates", candidates, "--away-from-traces", "-o", tmp_path / "m.parquet"
-    )
+    away = run_cli("suggest-starts", moved, "--candidates", candidates, "-o", tmp_path / "m.parquet")
     assert away.code == 0, away.stderr
     assert "spread from each other only" in away.stdout
     assert validate_artefact(tmp_path / "m.parquet", "starts.schema.json")["starts"]["away_from_traces"] is None  # type: ignore[index]
