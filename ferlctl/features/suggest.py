@@ -130,7 +130,9 @@ def spread_picks(
         chosen = [0]
         distance = np.linalg.norm(points[top] - points[top[0]], axis=1)
     else:
-        distance = np.linalg.norm(points[top][:, None, :] - taught[None, :, :], axis=2).min(axis=1)
+        from scipy.spatial import cKDTree
+
+        distance = cKDTree(taught).query(points[top])[0]  # nearest trace state, without a pool x states matrix
         chosen = [int(np.argmax(distance))]
         distance = np.minimum(distance, np.linalg.norm(points[top] - points[top[chosen[0]]], axis=1))
     for _ in range(k - 1):
