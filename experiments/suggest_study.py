@@ -7,6 +7,8 @@ among CANDIDATES uniform configurations with the end effector above the table, a
 traces from there (rating each start and end, as the paper allows for traces that cannot start at 1).
 Arms: ``disagreement`` (the ensemble's spread) against ``random`` candidates, with the same teacher
 noise, candidates and member seeds in both (common random numbers); plus the teacher's own TOTAL traces.
+With COMMITTEE, ensembles on those subspaces are trained on the same traces each round and ask together with
+the scored one (``suggest-starts ENSEMBLE OTHER...``).
 Every count is scored by the mean raw MSE (clipped to [0, 1]) of the ensemble's members on TEST uniform
 test states, the project's evaluation, by default on those with the end effector above the table (SCORE_ON):
 below it table's truth (the height) is negative, where no [0, 1] feature can follow, a floor of 0.0116 that
@@ -50,7 +52,11 @@ CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test s
 TEST_SEED = 0
 
 
-UNUSED_BY_TEACHER = ("pool", "away_from_traces")  # suggest-starts settings: the teacher's own starts ignore them
+#: settings added after earlier studies ran: at these values they are left out of the cache key, which keeps
+#: the earlier results valid
+KEYED_ONLY_WHEN_CHANGED = {"committee": ""}
+#: suggest-starts settings: the teacher's own starts ignore them
+UNUSED_BY_TEACHER = ("pool", "away_from_traces", "committee")
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,7 @@ class Config:
     bootstrap: bool = False
     pool: float = SuggestOptions.pool
     away_from_traces: bool = SuggestOptions.away_from_traces  # False: suggest-starts --anywhere (the best first)
+    committee: str = ""  # extra subspaces (joined by ,) whose ensembles join the asking one: a committee of inputs
     score_on: str = "above_table"  # or "all": the test states the checks use
     subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
     arms: tuple[str, ...] = ARMS
@@ -77,10 +84,15 @@ class Config:
         """Cache name of one (ground truth, seed, arm) under the settings the arm uses, so that the baselines are
         shared by studies that vary only suggest-starts' settings."""
         # random candidates never spread from the traces, and one pick a round is the best whatever the pool
-        unused_by_random = UNUSED_BY_TEACHER if self.round == 1 else ("away_from_traces",)
+        unused_by_random = UNUSED_BY_TEACHER if self.round == 1 else ("away_from_traces", "committee")
         unused = {"own": UNUSED_BY_TEACHER, "diverse": UNUSED_BY_TEACHER, "random": unused_by_random}
         ignored = ("gts", "seeds", "arms", *unused.get(arm, ()))
         fields = {k: v for k, v in asdict(self).items() if k not in ignored}
+        if arm in unused:  # the baselines never ask the (bootstrap) ensemble, and are scored without it
+            fields["bootstrap"] = False
+        for name, value in KEYED_ONLY_WHEN_CHANGED.items():
+            if fields.get(name) == value:
+                del fields[name]
         digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
         return f"{gt}-{seed}-{arm}-{digest}.json"
 
@@ -118,7 +130,17 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
         ensembles[bootstrap] = work / f"ensemble{'-bootstrap' if bootstrap else ''}"
         record = provenance("learn-feature", [states_path], {"bootstrap": bootstrap})
         write_features(ensembles[bootstrap], learn_features(data, options), data, options, 1, record)
-    ensemble = ensembles[config.bootstrap]
+    asking = [ensembles[config.bootstrap]]
+    for k, subspace in enumerate(filter(None, config.committee.split(","))):  # members on other inputs
+        options = LearnOptions(
+            subspace=subspace.split("+"),
+            seeds=tuple(range(config.members)),
+            config=TrainConfig(epochs=config.epochs),
+            bootstrap=config.bootstrap,
+        )
+        asking.append(work / f"committee-{k}")
+        record = provenance("learn-feature", [states_path], {"subspace": subspace})
+        write_features(asking[-1], learn_features(data, options), data, options, 1, record)
     x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
     scores = []
     for feature in load_features([ensembles[False]], clip=True):
@@ -127,7 +149,7 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     by_subset = {subset: float(np.mean([s[subset]["mse"] for s in scores])) for subset in SUBSETS}
     members = [s[config.score_on]["mse"] for s in scores]
     labels = [t.get("start_label") for t in data.meta["traces"]]
-    return {"ensemble": ensemble, "by_subset": by_subset, "members": members, "start_labels": labels}
+    return {"asking": asking, "by_subset": by_subset, "members": members, "start_labels": labels}
 
 
 def _test_set(gt: str, config: Config) -> dict[str, Any]:
@@ -192,7 +214,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
                     seed=1000 * seed + count,
                     away_from_traces=config.away_from_traces,
                 )
-                suggestion = suggest_starts(learned["ensemble"], candidates, options, {})
+                suggestion = suggest_starts(learned["asking"], candidates, options, {})
                 starts_path = work / f"round-{count}.starts.parquet"
                 write_table(starts_path, suggestion.table, suggestion.metadata)
                 starts = read_starts(starts_path, model.joint_names)
@@ -397,8 +419,8 @@ def _seeds(text: str) -> tuple[int, ...]:
     return tuple(range(int(lo), int(hi) + 1)) if hi else tuple(int(s) for s in text.split(","))
 
 
-def _subspace_error(subspace: str) -> str | None:
-    """Why ``--subspace`` names no subspace of the study's scene (None: it does), before any work starts."""
+def _subspace_error(subspace: str, flag: str = "--subspace") -> str | None:
+    """Why ``flag`` names no subspace of the study's scene (None: it does), before any work starts."""
     if subspace == "auto":
         return None
     from ferlctl.errors import FeatureError
@@ -410,7 +432,7 @@ def _subspace_error(subspace: str) -> str | None:
     try:
         layout.select(subspace.split("+"))
     except FeatureError as err:
-        return f"--subspace {subspace}: {err}"
+        return f"{flag} {subspace}: {err}"
     return None
 
 
@@ -439,6 +461,7 @@ def main() -> None:
         action="store_false",
         help="suggest-starts --anywhere: the best candidate first",
     )
+    parser.add_argument("--committee", default="", help="extra subspaces, joined by ',', that join the asking ensemble")
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
     parser.add_argument("--subspace", default=defaults.subspace, help="column groups joined by +, or auto")
@@ -452,13 +475,16 @@ def main() -> None:
         bootstrap=args.bootstrap,
         pool=args.pool,
         away_from_traces=args.away_from_traces,
+        committee=args.committee,
         score_on=args.score_on,
         subspace=args.subspace,
     )
     if not set(config.arms) & set(BASELINES):
         parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")
-    if problem := _subspace_error(config.subspace):
-        parser.error(problem)
+    asked = [("--subspace", config.subspace)] + [("--committee", s) for s in filter(None, config.committee.split(","))]
+    for flag, subspace in asked:
+        if problem := _subspace_error(subspace, flag):
+            parser.error(problem)
     os.environ["OMP_NUM_THREADS"] = "1"
     jobs = [(gt, seed, arm) for gt in config.gts for seed in config.seeds for arm in config.arms]
     if args.report_only:

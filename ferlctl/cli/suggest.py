@@ -14,10 +14,12 @@ _SUGGEST = SuggestOptions()
 
 
 def suggest_starts(
-    feature_dir: Annotated[
-        Path,
+    feature_dirs: Annotated[
+        list[Path],
         typer.Argument(
-            metavar="ENSEMBLE", help="An ensemble folder from `ferlctl learn-feature --seeds` (or one FEATURE_DIR)."
+            metavar="ENSEMBLE...",
+            help="Ensemble folders from `ferlctl learn-feature --seeds` (or FEATURE_DIRs): their members are one "
+            "committee, so ensembles on different --subspace disagree where the inputs matter.",
         ),
     ],
     candidates: Annotated[
@@ -52,20 +54,20 @@ def suggest_starts(
     force: ForceOption = False,
 ) -> None:
     """Suggest start configurations for new traces where an ensemble of learned features disagrees."""
-    recorded = parameters(locals(), exclude=("feature_dir", "candidates", "force", "figure"))
+    recorded = parameters(locals(), exclude=("feature_dirs", "candidates", "force", "figure"))
     from ferlctl.cli import display
     from ferlctl.runtime import set_threads
 
     options = SuggestOptions(k=k, score=score, pool=pool, seed=seed, away_from_traces=away_from_traces)
     page = figure if figure is not None else output.with_suffix(".html")
-    claim(output, "ferlctl.suggest-starts", [feature_dir, candidates], force=force)
+    claim(output, "ferlctl.suggest-starts", [*feature_dirs, candidates], force=force)
     from ferlctl.features.suggest import suggest_starts as run_suggest
     from ferlctl.features.suggest import write_suggestion
 
-    claim(page, "ferlctl.starts-figure", [feature_dir, candidates, output], force=force)
+    claim(page, "ferlctl.starts-figure", [*feature_dirs, candidates, output], force=force)
     set_threads(1)
     with display.progress_bar("suggesting") as bar:
-        suggestion = run_suggest(feature_dir, candidates, options, recorded, bar)
+        suggestion = run_suggest(feature_dirs, candidates, options, recorded, bar)
     write_suggestion(output, page, suggestion)
     table = suggestion.table
     display.table(

@@ -14,7 +14,9 @@ round does not ask k times for nearly the same trace. By default (``away_from_tr
 is the top pool's farthest from the ensemble's training traces, so that a round does not ask for a
 trace where one is already: with the top 5 % as the pool, this is what makes proxemics learn from 6
 traces what random starts teach in 10, and laptop keeps its gain (README); without it the first pick
-is the best score.
+is the best score. Several ensembles (e.g. on different ``--subspace``) ask as one committee: members that
+read different inputs disagree where the traces leave open what the feature depends on, which members that
+differ only in their initialisation do not (table on ``positions``, README).
 Out: the picks as a starts Parquet (which ``simulate_recording`` and a lab's teaching session start
 from) and an HTML figure.
 """
@@ -163,16 +165,17 @@ class Suggestion:
 
 
 def suggest_starts(
-    feature_path: Path,
+    feature_paths: list[Path],
     candidates_path: Path,
     options: SuggestOptions,
     parameters: dict[str, Any],
     progress: Progress = SILENT,
 ) -> Suggestion:
-    """Score every candidate start by the ensemble at ``feature_path`` and pick k informative, spread-out ones."""
-    features = load_features([feature_path])
+    """Score every candidate start by the members of the ensembles at ``feature_paths`` (one committee) and pick
+    k informative, spread-out ones."""
+    features = load_features(feature_paths)
     if len(features) < 2 and options.score in (StartScore.disagreement, StartScore.weighted, StartScore.optimistic):
-        msg = f"{feature_path}: one feature cannot disagree with itself; give an ensemble (several `seeds`)"
+        msg = f"{feature_paths[0]}: one feature cannot disagree with itself; give an ensemble (several `seeds`)"
         raise FeatureError(msg)
     candidates = read_states(candidates_path, "candidate states")
     joints = list(candidates.layout.joints)
@@ -199,7 +202,7 @@ def suggest_starts(
         **{name: pa.array(points[picks, i]) for i, name in enumerate(EE_COLUMNS)},
     }
     table = pa.table(columns)
-    record = provenance("suggest-starts", [feature_path, candidates_path], parameters)
+    record = provenance("suggest-starts", [*feature_paths, candidates_path], parameters)
     metadata = {
         "starts": {
             "schema": STARTS_SCHEMA,

@@ -25,6 +25,11 @@ def test_baselines_are_keyed_by_the_settings_they_use() -> None:
     assert base.key("laptop", 0, "own") == other.key("laptop", 0, "own")
     assert base.key("laptop", 0, "random") == other.key("laptop", 0, "random")  # one pick a round: the best
     assert base.key("laptop", 0, "weighted") != other.key("laptop", 0, "weighted")
+    for asking in ({"bootstrap": True}, {"committee": "ee_position"}):  # what only the asking ensembles change
+        changed = config(pool=0.1, away_from_traces=False, **asking)
+        assert base.key("laptop", 0, "random") == changed.key("laptop", 0, "random")
+        assert base.key("laptop", 0, "own") == changed.key("laptop", 0, "own")
+        assert base.key("laptop", 0, "weighted") != changed.key("laptop", 0, "weighted")
     rounds_of_two = config(round=2, pool=0.1), config(round=2, pool=0.05)  # k = 2 spreads random's picks over the pool
     assert rounds_of_two[0].key("laptop", 0, "random") != rounds_of_two[1].key("laptop", 0, "random")
     assert base.key("laptop", 0, "own") != config(subspace="ee_xy").key("laptop", 0, "own")

@@ -15,8 +15,9 @@ from ferlctl.artefacts import artefact_kind, provenance, write_table
 from ferlctl.evaluate import testset
 from ferlctl.evaluate.scoring import training_traces
 from ferlctl.features.store import load_features
-from ferlctl.features.suggest import read_starts
+from ferlctl.features.suggest import normalised_values, read_starts
 from ferlctl.kinematics.model import RobotModel
+from ferlctl.kinematics.states import read_states
 from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.scene import load_scene
 from ferlctl.simulate.traces import simulate_recording
@@ -72,6 +73,25 @@ def test_suggested_starts_are_ranked_drawn_and_taught_from(
     joints = list(traces.dataset["joints"])
     first = frame[(frame.trace == 1) & (frame.step == 0)][joints].to_numpy()
     assert first == pytest.approx(table[joints].iloc[[1]].to_numpy())  # rank 2 starts trace 1
+
+
+def test_ensembles_on_other_inputs_join_one_committee(chain: dict[str, Path], candidates: Path, tmp_path: Path) -> None:
+    other = tmp_path / "ee"  # the same traces, another subspace
+    learn = ("--subspace", "ee_position", "--epochs", "2", "--seeds", "0-1", "-o", other)
+    assert run_cli("learn-feature", chain["states"], *learn).code == 0
+    out = tmp_path / "both.parquet"
+    result = run_cli("suggest-starts", chain["ensemble"], other, "--candidates", candidates, "-k", "2", "-o", out)
+    assert result.code == 0, result.stderr
+    committee = validate_artefact(out, "starts.schema.json")
+    assert len(committee["starts"]["members"]) == 4  # type: ignore[index]
+    assert {Path(i["path"]) for i in committee["provenance"]["inputs"]} == {chain["ensemble"], other, candidates}  # type: ignore[index]
+    taught = training_traces(load_features([chain["ensemble"]])[0]) or []
+    assert committee["starts"]["away_from_traces"] == {"states": sum(map(len, taught))}  # type: ignore[index]  # once
+    picks = pq.read_table(out).to_pandas()
+    alone = normalised_values(load_features([chain["ensemble"]]), read_states(candidates)).std(axis=0)
+    assert not np.allclose(picks["disagreement"], alone[picks["candidate"]])  # the other inputs' members count
+    twice = ("suggest-starts", chain["ensemble"], chain["ensemble"] / "seed-0", "--candidates", candidates)
+    assert_user_error(run_cli(*twice, "-o", tmp_path / "twice.parquet"), 1, "seed-0", "named twice")
 
 
 @pytest.mark.slow

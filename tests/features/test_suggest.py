@@ -122,6 +122,6 @@ def test_refusals(tmp_path: Path) -> None:
     options = LearnOptions(subspace=["positions"], seeds=(0, 1), config=TrainConfig(epochs=1))
     write_features(tmp_path / "ens", learn_features(data, options), data, options, 1, {"ferlctl_version": "test"})
     with pytest.raises(FeatureError, match="cannot disagree with itself"):
-        suggest_starts(tmp_path / "ens" / "seed-0", states, SuggestOptions(), {})
+        suggest_starts([tmp_path / "ens" / "seed-0"], states, SuggestOptions(), {})
     with pytest.raises(ArtefactError, match="no joint angles"):
-        suggest_starts(tmp_path / "ens", states, SuggestOptions(), {})
+        suggest_starts([tmp_path / "ens"], states, SuggestOptions(), {})
