@@ -119,28 +119,25 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     states_path = work / "states.parquet"
     write_table(states_path, states.table, {**states.metadata, "provenance": provenance("states", recordings, {})})
     data = StatesData.from_states(read_states(states_path))
-    ensembles = {}
-    for bootstrap in sorted({config.bootstrap, False}):
+
+    def train(folder: Path, subspace: str, bootstrap: bool) -> Path:
         options = LearnOptions(
-            subspace=None if config.subspace == "auto" else config.subspace.split("+"),
+            subspace=None if subspace == "auto" else subspace.split("+"),
             seeds=tuple(range(config.members)),
             config=TrainConfig(epochs=config.epochs),
             bootstrap=bootstrap,
         )
-        ensembles[bootstrap] = work / f"ensemble{'-bootstrap' if bootstrap else ''}"
-        record = provenance("learn-feature", [states_path], {"bootstrap": bootstrap})
-        write_features(ensembles[bootstrap], learn_features(data, options), data, options, 1, record)
+        record = provenance("learn-feature", [states_path], {"subspace": subspace, "bootstrap": bootstrap})
+        write_features(folder, learn_features(data, options), data, options, 1, record)
+        return folder
+
+    ensembles = {
+        bootstrap: train(work / f"ensemble{'-bootstrap' if bootstrap else ''}", config.subspace, bootstrap)
+        for bootstrap in sorted({config.bootstrap, False})
+    }
+    committee = filter(None, config.committee.split(","))  # members on other inputs
     asking = [ensembles[config.bootstrap]]
-    for k, subspace in enumerate(filter(None, config.committee.split(","))):  # members on other inputs
-        options = LearnOptions(
-            subspace=subspace.split("+"),
-            seeds=tuple(range(config.members)),
-            config=TrainConfig(epochs=config.epochs),
-            bootstrap=config.bootstrap,
-        )
-        asking.append(work / f"committee-{k}")
-        record = provenance("learn-feature", [states_path], {"subspace": subspace})
-        write_features(asking[-1], learn_features(data, options), data, options, 1, record)
+    asking += [train(work / f"committee-{k}", subspace, config.bootstrap) for k, subspace in enumerate(committee)]
     x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
     scores = []
     for feature in load_features([ensembles[False]], clip=True):
