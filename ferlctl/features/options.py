@@ -17,16 +17,18 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 #: Candidate subspaces of automatic selection: the paper's 27-D positions and 9-D EE rotation, the EE's
-#: position alone and over the table plane, and the EE relative to each object that moves between traces
-#: (README "learn-feature"). Not ``ee_z``: a 1-D network that learns next to nothing scores a low held-out
-#: loss, and selection chose it for laptop in 3 of 10 seeds (raw MSE 0.38 there). Not ``ee_distances``:
-#: it has the lower held-out loss on proxemics too, where its round bump doubles the raw MSE (0.036 against
-#: 0.017 with ``ee_xy``); ``--candidates default,ee_distances`` adds it.
+#: position alone and over the table plane, that plane with the EE's distances to the objects, and the EE
+#: relative to each object that moves between traces (README "learn-feature"). Not ``ee_z``: a 1-D network
+#: that learns next to nothing scores a low held-out loss, and selection chose it for laptop in 3 of 10 seeds
+#: (raw MSE 0.38 there). Not ``ee_distances`` alone: it has the lower held-out loss on proxemics too, where
+#: its round bump doubles the raw MSE (0.036 against 0.017); beside ``ee_xy`` the network can still learn
+#: proxemics' elongated shape, and between objects is learned from 10 rated traces (0.038 against 0.105).
 DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (
     ("positions",),
     ("ee_rotation",),
     ("ee_position",),
     ("ee_xy",),
+    ("ee_xy", "ee_distances"),
     ("ee_relative:*",),
 )
 

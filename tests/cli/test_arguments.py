@@ -111,4 +111,4 @@ def test_default_in_a_candidate_list_stands_for_the_defaults() -> None:
 
     assert parse_candidates("") == DEFAULT_CANDIDATES
     assert parse_candidates("default, ee_distances") == (*DEFAULT_CANDIDATES, ("ee_distances",))
-    assert parse_candidates("ee_xy+ee_distances,default,ee_xy") == (("ee_xy", "ee_distances"), *DEFAULT_CANDIDATES)
+    assert parse_candidates("ee_z+ee_distances,default,ee_xy") == (("ee_z", "ee_distances"), *DEFAULT_CANDIDATES)

@@ -1,7 +1,7 @@
 """Between objects on the shared real traces: the feature is learned (issue 14).
 
-With ratings from 20 traces on the default candidates; from 10, rated or not, once the EE's distances to
-the objects (`ee_distances`) are among the candidates.
+With ratings from 10 traces on the default candidates (`ee_xy+ee_distances` among them); from 10, rated
+or not, once the EE's distances alone (`ee_distances`) are among the candidates.
 """
 
 from __future__ import annotations
@@ -44,13 +44,14 @@ def _scores(between: dict[str, Path], feature: Path, traces: int) -> dict[str, d
 
 @pytest.mark.slow
 def test_rated_between_objects_beats_predicting_zero(between: dict[str, Path], tmp_path: Path) -> None:
-    """20 rated traces, seeds 0-2, default selection: measured 0.0016 raw MSE against 0.043 for 0."""
+    """10 rated traces, seeds 0-2, default selection: measured 0.0033 raw MSE against 0.043 for 0
+    (0.001, 0.002, 0.007; `ee_xy+ee_distances` for all three)."""
     feature = tmp_path / "feature"
     learned = run_cli(
         "learn-feature",
         between["states"],
         "--traces",
-        "20",
+        "10",
         "--seeds",
         "0-2",
         "--ratings",
@@ -62,7 +63,7 @@ def test_rated_between_objects_beats_predicting_zero(between: dict[str, Path], t
     for seed in range(3):
         document = json.loads((feature / f"seed-{seed}" / "feature.json").read_text())
         assert document["traces"]["labelled"]
-    scores = _scores(between, feature, 20)
+    scores = _scores(between, feature, 10)
     assert scores["mse"]["mean"] < 0.5 * scores["mse_zero"]["mean"]
     assert scores["mse_balanced"]["mean"] < 0.5 * scores["mse_balanced_zero"]["mean"]
 
@@ -72,8 +73,8 @@ def test_rated_between_objects_beats_predicting_zero(between: dict[str, Path], t
 def test_ten_traces_learn_it_through_the_distances_to_the_objects(
     between: dict[str, Path], tmp_path: Path, rated: bool
 ) -> None:
-    """10 traces, seeds 0-2, `--candidates default,ee_distances`: measured 0.0008 rated and 0.004 unrated
-    (predicting 0: 0.043); selection chose `ee_distances` for every seed."""
+    """10 traces, seeds 0-2, `--candidates default,ee_distances`: measured 0.0008 rated and 0.019 unrated
+    (predicting 0: 0.043); selection chose `ee_distances`, and `ee_xy+ee_distances` for seed 2 unrated (0.047)."""
     feature = tmp_path / "feature"
     ratings = ("--ratings", between["ratings"]) if rated else ()
     learned = run_cli(
@@ -91,7 +92,7 @@ def test_ten_traces_learn_it_through_the_distances_to_the_objects(
     )
     assert learned.code == 0, learned.stderr
     chosen = [json.loads((feature / f"seed-{s}" / "feature.json").read_text())["subspace"]["groups"] for s in range(3)]
-    assert chosen == [["ee_distances"]] * 3
+    assert all("ee_distances" in groups for groups in chosen)
     scores = _scores(between, feature, 10)
     assert scores["mse"]["mean"] < 0.5 * scores["mse_zero"]["mean"]
     assert scores["mse_balanced"]["mean"] < 0.5 * scores["mse_balanced_zero"]["mean"]

@@ -56,7 +56,8 @@ def test_a_relative_laptop_feature_generalises_to_an_unseen_laptop_position(tmp_
         assert learned.code == 0, learned.stderr
         subspace = json.loads((feature / "feature.json").read_text())["subspace"]
         assert subspace["mode"] == "auto"
-        assert subspace["groups"] == ["ee_relative:laptop"]  # the candidate that moves with the laptop wins
+        # a candidate that moves with the laptop wins: the EE relative to it, or its distance to it
+        assert subspace["groups"] in (["ee_relative:laptop"], ["ee_xy", "ee_distances"])
         features.append(feature)
     report = tmp_path / "report"
     result = run_cli("evaluate", *features, "--gt", "laptop", "--testset", testset, "-o", report)

@@ -22,7 +22,8 @@ def test_select_subspace_then_reuse_and_artefacts(coffee_states: Path, tmp_path:
     doc = json.loads(sub.read_text())
     assert doc["choice"]["groups"] == ["ee_rotation"]  # coffee lives in the EE orientation
     assert {s["seed"] for s in doc["per_seed"]} == {0, 1}
-    assert all(set(s["held_out_loss"]) == {"positions", "ee_rotation", "ee_position", "ee_xy"} for s in doc["per_seed"])
+    candidates = {"positions", "ee_rotation", "ee_position", "ee_xy", "ee_xy+ee_distances"}
+    assert all(set(s["held_out_loss"]) == candidates for s in doc["per_seed"])
     assert doc["selection_folds"] == 2
     assert all(s["folds"] == 2 for s in doc["per_seed"])
     single = tmp_path / "single.json"
