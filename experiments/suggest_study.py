@@ -138,11 +138,11 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
     committee = filter(None, config.committee.split(","))  # members on other inputs
     asking = [ensembles[config.bootstrap]]
     asking += [train(work / f"committee-{k}", subspace, config.bootstrap) for k, subspace in enumerate(committee)]
-    x, truth, above, columns = test["x"], test["truth"], test["above"], test["columns"]
-    scores = []
-    for feature in load_features([ensembles[False]], clip=True):
-        index = [columns.index(c) for c in feature.columns]
-        scores.append(score_feature(feature, x[:, index], truth, above, clip=True))
+    x, truth, above, layout = test["x"], test["truth"], test["above"], test["layout"]
+    scores = [  # on stored or derived columns (ee_distances)
+        score_feature(feature, layout.picker(feature.columns)(x), truth, above, clip=True)
+        for feature in load_features([ensembles[False]], clip=True)
+    ]
     by_subset = {subset: float(np.mean([s[subset]["mse"] for s in scores])) for subset in SUBSETS}
     members = [s[config.score_on]["mse"] for s in scores]
     labels = [t.get("start_label") for t in data.meta["traces"]]
@@ -165,7 +165,7 @@ def _test_set(gt: str, config: Config) -> dict[str, Any]:
         "x": states,
         "truth": truth,
         "above": above,
-        "columns": layout.columns,
+        "layout": layout,
         "mse_zero": {"all": float((truth**2).mean()), "above_table": float((truth[above] ** 2).mean())},
     }
 
