@@ -47,3 +47,13 @@ def test_an_unknown_subspace_is_refused_before_any_work(tmp_path: Path) -> None:
     assert "--subspace ee_nowhere: unknown column group(s) ee_nowhere" in run.stderr.splitlines()[-1]
     assert "Traceback" not in run.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_members_on_derived_columns_are_scored(tmp_path: Path) -> None:
+    """`ee_distances` is computed from the test states, not stored in them (selection may choose it)."""
+    run = _study(tmp_path, "--seeds", "0", "--total", "3", "--arms", "own,weighted", "--subspace", "ee_xy+ee_distances")
+    assert run.returncode == 0, run.stderr
+    laptop = json.loads((tmp_path / "study.json").read_text())["summary"]["laptop"]
+    mse = [m for arm in ("own", "weighted") for m, _se in laptop["arms"][arm].values()]
+    assert len(mse) == 4
+    assert all(0 <= m < laptop["mse_zero"] for m in mse)
