@@ -183,6 +183,12 @@ def learn_feature(
             for f in learned
         ),
     )
+    pooled = next((f.selection.ensemble_scores for f in learned if f.selection and f.selection.ensemble_scores), None)
+    if pooled:
+        display.note(
+            f"the {len(learned)} members share their traces, so they share one subspace: the lowest held-out loss "
+            f"over all their splits ({', '.join(f'{k} {v:.3f}' for k, v in pooled.items())})"
+        )
     _contradiction_warnings(learned)
     for f in learned:
         if f.member.degenerate:

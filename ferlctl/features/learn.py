@@ -131,10 +131,11 @@ class Selection:
     scores: dict[str, float]
     chosen: str
     folds: int = 2
+    ensemble_scores: dict[str, float] | None = None  # the mean over members that share these traces
 
     def to_json(self) -> dict[str, Any]:
         """JSON form for feature.json and SUBSPACE.json."""
-        return {
+        document = {
             "seed": self.seed,
             "train_traces": self.train_traces,
             "test_traces": self.test_traces,
@@ -142,6 +143,22 @@ class Selection:
             "chosen": self.chosen,
             "folds": self.folds,
         }
+        if self.ensemble_scores is not None:
+            document["ensemble_held_out_loss"] = self.ensemble_scores
+        return document
+
+
+def pool_selections(selections: list[Selection], traces_by_seed: dict[int, list[int]]) -> list[Selection]:
+    """One choice for members that learn from the same traces: the lowest held-out loss averaged over their
+    splits (each member splits the traces its own way, so k members score every candidate on 2k halves).
+    Chosen apart, members differ by the inputs one split favoured, not by what the traces say."""
+    shared = len({tuple(traces) for traces in traces_by_seed.values()}) == 1
+    if len(selections) < 2 or not shared:
+        return selections
+    names = list(selections[0].scores)
+    pooled = {n: float(np.mean([s.scores[n] for s in selections])) for n in names}
+    chosen = min(names, key=pooled.__getitem__)
+    return [replace(s, chosen=chosen, ensemble_scores=pooled) for s in selections]
 
 
 def _tuples(data: StatesData, traces: list[int], options: LearnOptions) -> TupleSet:
@@ -218,7 +235,8 @@ def learn_features(
     traces_by_seed = {seed: choose_traces(data, options, seed) for seed in options.seeds}
     selections: dict[int, Selection] = {}
     if options.subspace is None:
-        selections = {s.seed: s for s in select_subspaces(data, traces_by_seed, options, progress)}
+        chosen = pool_selections(select_subspaces(data, traces_by_seed, options, progress), traces_by_seed)
+        selections = {s.seed: s for s in chosen}
         groups_by_seed = {seed: list(selections[seed].chosen.split("+")) for seed in options.seeds}
     else:
         data.layout.select(options.subspace)  # unknown groups fail here, before any training

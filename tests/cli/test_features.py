@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 
 from tests.conftest import assert_user_error, run_cli
 from tests.features.helpers import line_states, phi_at
@@ -53,3 +54,29 @@ def test_worker_processes_change_nothing_but_the_time(tmp_path: Path) -> None:
         two, one = (load_file(tmp_path / d / f"seed-{seed}" / "weights.safetensors") for d in ("two", "one"))
         assert two.keys() == one.keys()
         assert all(np.array_equal(two[k], one[k]) for k in two)
+
+
+def test_members_on_the_same_traces_share_one_selected_subspace(tmp_path: Path) -> None:
+    """Pooled over every member's split when the members share their traces; each its own with --traces."""
+    import json
+
+    traces = [np.linspace(0, 1, 8) + 0.02 * k for k in range(6)]
+    states = line_states(tmp_path, traces, [(None, None)] * 6)
+    common = ("learn-feature", states, "--seeds", "0-3", "--epochs", "2", "--contradicting", "off")
+    shared = run_cli(*common, "-o", tmp_path / "shared")
+    assert shared.code == 0, shared.stderr
+    assert "share one subspace" in " ".join(shared.stderr.split())
+    selections = [
+        json.loads((tmp_path / "shared" / f"seed-{s}" / "feature.json").read_text())["subspace"]["selection"]
+        for s in range(4)
+    ]
+    assert len({tuple(s["test_traces"]) for s in selections}) > 1  # every member splits its own way
+    pooled = {n: float(np.mean([s["held_out_loss"][n] for s in selections])) for n in selections[0]["held_out_loss"]}
+    assert all(s["ensemble_held_out_loss"] == pytest.approx(pooled) for s in selections)
+    assert {s["chosen"] for s in selections} == {min(pooled, key=pooled.__getitem__)}
+    apart = run_cli(*common, "--traces", "4", "-o", tmp_path / "apart")  # each member draws its own traces
+    assert apart.code == 0, apart.stderr
+    assert "share one subspace" not in " ".join(apart.stderr.split())
+    document = json.loads((tmp_path / "apart" / "seed-0" / "feature.json").read_text())["subspace"]["selection"]
+    assert "ensemble_held_out_loss" not in document
+    assert document["chosen"] == min(document["held_out_loss"], key=document["held_out_loss"].__getitem__)
