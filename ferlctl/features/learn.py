@@ -311,6 +311,8 @@ def subspace_document(selections: list[Selection], options: LearnOptions, proven
 def select_subspace_document(
     data: StatesData, options: LearnOptions, provenance: dict[str, Any], progress: Progress = SILENT
 ) -> dict[str, Any]:
-    """The select-subspace stage: choose each seed's traces, run the selection, and make SUBSPACE.json."""
+    """The select-subspace stage: choose each seed's traces, run the selection (pooled as learn-feature pools it,
+    so ``--subspace-from`` gets the choice learn-feature would make), and make SUBSPACE.json."""
     traces = {seed: choose_traces(data, options, seed) for seed in options.seeds}
-    return subspace_document(select_subspaces(data, traces, options, progress), options, provenance)
+    selections = pool_selections(select_subspaces(data, traces, options, progress), traces)
+    return subspace_document(selections, options, provenance)

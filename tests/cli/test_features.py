@@ -74,6 +74,9 @@ def test_members_on_the_same_traces_share_one_selected_subspace(tmp_path: Path) 
     pooled = {n: float(np.mean([s["held_out_loss"][n] for s in selections])) for n in selections[0]["held_out_loss"]}
     assert all(s["ensemble_held_out_loss"] == pytest.approx(pooled) for s in selections)
     assert {s["chosen"] for s in selections} == {min(pooled, key=pooled.__getitem__)}
+    subspace = tmp_path / "SUBSPACE.json"  # select-subspace alone makes the same choice
+    assert run_cli("select-subspace", states, "--seeds", "0-3", "-o", subspace).code == 0
+    assert json.loads(subspace.read_text())["choice"]["name"] == selections[0]["chosen"]
     apart = run_cli(*common, "--traces", "4", "-o", tmp_path / "apart")  # each member draws its own traces
     assert apart.code == 0, apart.stderr
     assert "share one subspace" not in " ".join(apart.stderr.split())
