@@ -59,6 +59,18 @@ KEYED_ONLY_WHEN_CHANGED = {"committee": ""}
 UNUSED_BY_TEACHER = ("pool", "away_from_traces", "committee")
 
 
+def named_subspaces(text: str) -> dict[str, str]:
+    """``table=ee_position,laptop=ee_xy`` as {ground truth: subspace}; ValueError names an item without one."""
+    named = {}
+    for item in text.split(","):
+        gt, equals, subspace = item.partition("=")
+        if not (gt and equals and subspace):
+            msg = f"{item!r} is not GROUND_TRUTH=SUBSPACE"
+            raise ValueError(msg)
+        named[gt] = subspace
+    return named
+
+
 @dataclass(frozen=True)
 class Config:
     """What the study ran: recorded in study.json and the cache key."""
@@ -77,8 +89,14 @@ class Config:
     away_from_traces: bool = SuggestOptions.away_from_traces  # False: suggest-starts --anywhere (the best first)
     committee: str = ""  # extra subspaces (joined by ,) whose ensembles join the asking one: a committee of inputs
     score_on: str = "above_table"  # or "all": the test states the checks use
-    subspace: str = "positions"  # the ensembles' input (groups joined by +), or "auto": learn-feature's selection
+    #: the ensembles' input (groups joined by +), or "auto": learn-feature's selection; per ground truth as
+    #: "table=ee_position,laptop=ee_xy" (a ground truth not named gets "positions")
+    subspace: str = "positions"
     arms: tuple[str, ...] = ARMS
+
+    def subspace_of(self, gt: str) -> str:
+        """The asking ensemble's input for one ground truth."""
+        return named_subspaces(self.subspace).get(gt, "positions") if "=" in self.subspace else self.subspace
 
     def key(self, gt: str, seed: int, arm: str) -> str:
         """Cache name of one (ground truth, seed, arm) under the settings the arm uses, so that the baselines are
@@ -88,6 +106,7 @@ class Config:
         unused = {"own": UNUSED_BY_TEACHER, "diverse": UNUSED_BY_TEACHER, "random": unused_by_random}
         ignored = ("gts", "seeds", "arms", *unused.get(arm, ()))
         fields = {k: v for k, v in asdict(self).items() if k not in ignored}
+        fields["subspace"] = self.subspace_of(gt)  # a run per ground truth is the same run however it was asked
         if arm in unused:  # the baselines never ask the (bootstrap) ensemble, and are scored without it
             fields["bootstrap"] = False
         for name, value in KEYED_ONLY_WHEN_CHANGED.items():
@@ -97,7 +116,7 @@ class Config:
         return f"{gt}-{seed}-{arm}-{digest}.json"
 
 
-def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, Any]) -> dict[str, Any]:
+def _learn(recordings: list[Path], work: Path, config: Config, gt: str, test: dict[str, Any]) -> dict[str, Any]:
     """ingest -> states -> learn-feature (an ensemble) -> every member's MSE on the test states.
 
     With ``bootstrap`` the ensemble that suggests starts trains on resamples, and the MSE is that of a
@@ -132,7 +151,7 @@ def _learn(recordings: list[Path], work: Path, config: Config, test: dict[str, A
         return folder
 
     ensembles = {
-        bootstrap: train(work / f"ensemble{'-bootstrap' if bootstrap else ''}", config.subspace, bootstrap)
+        bootstrap: train(work / f"ensemble{'-bootstrap' if bootstrap else ''}", config.subspace_of(gt), bootstrap)
         for bootstrap in sorted({config.bootstrap, False})
     }
     committee = filter(None, config.committee.split(","))  # members on other inputs
@@ -192,7 +211,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
         drawn = testset_states(model, scene.objects, config.candidates, seed=CANDIDATE_SEED + seed, above_table=True)
         write_table(candidates, drawn.table, {**drawn.metadata, "provenance": provenance("testset", [], {})})
         recordings = [simulate_recording(work / "start.mcap", model, scene, gt, config.start, seed=seed).path]
-        learned = _learn(recordings, work / "start", config, test)
+        learned = _learn(recordings, work / "start", config, gt, test)
         count = config.start
         members = {str(count): learned["members"]}
         by_subset = {subset: {str(count): learned["by_subset"][subset]} for subset in SUBSETS}
@@ -219,7 +238,7 @@ def run_arm(gt: str, seed: int, arm: str, config: Config) -> dict[str, Any]:
             if arm != "diverse":
                 recordings.append(recording)
             count += k
-            learned = _learn(recordings, work / f"round-{count}", config, test)
+            learned = _learn(recordings, work / f"round-{count}", config, gt, test)
             members[str(count)] = learned["members"]
             for subset in SUBSETS:
                 by_subset[subset][str(count)] = learned["by_subset"][subset]
@@ -307,6 +326,7 @@ def summarise(results: list[dict[str, Any]], config: Config) -> dict[str, Any]:
                     },
                 }
         summary[gt] = {
+            "subspace": config.subspace_of(gt),
             "seeds": len(seeds),
             "counts": counts,
             "arms": arms,
@@ -355,7 +375,7 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
             errors = [s["arms"][arm][str(n)][1] for n in s["counts"]]
             ax.errorbar(s["counts"], means, yerr=errors, fmt="o-", color=COLOURS[arm], capsize=3, label=LABELS[arm])
         ax.axhline(s["mse_zero"], color="tab:green", linestyle="--", linewidth=1, label="predicting 0")
-        ax.set_title(f"{gt} ({s['seeds']} seeds)")
+        ax.set_title(f"{gt} on {config.subspace_of(gt)} ({s['seeds']} seeds)")
         ax.set_xlabel("traces in all")
         ax.set_ylabel(f"raw MSE (clipped, {config.score_on.replace('_', ' ')}), mean ± SE")
         ax.set_xticks(s["counts"])
@@ -384,7 +404,8 @@ def page(summary: dict[str, Any], config: Config) -> str:
             for base, c in against.items():
                 lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower"].items())
                 checks.append(
-                    f"<li><b>{gt}, {LABELS[arm]}</b> against {LABELS[base]}: reaches its {config.total}-trace MSE "
+                    f"<li><b>{gt} on {html.escape(s['subspace'])}, {LABELS[arm]}</b> against {LABELS[base]}: "
+                    f"reaches its {config.total}-trace MSE "
                     f"({c['target']:.4f}) at {c['reaches_it_at'] or 'no count'} traces (target: at most 6); worse "
                     f"(mean) at {c['worse_at'] or 'no count'}, beyond 2 SE of the paired differences at "
                     f"{c['significantly_worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
@@ -461,7 +482,11 @@ def main() -> None:
     parser.add_argument("--committee", default="", help="extra subspaces, joined by ',', that join the asking ensemble")
     parser.add_argument("--bootstrap", action="store_true", help="members train on bootstrap resamples")
     parser.add_argument("--score-on", choices=SUBSETS, default=defaults.score_on, help="the test states checked")
-    parser.add_argument("--subspace", default=defaults.subspace, help="column groups joined by +, or auto")
+    parser.add_argument(
+        "--subspace",
+        default=defaults.subspace,
+        help="column groups joined by +, or auto; per ground truth as table=ee_position,laptop=ee_xy",
+    )
     parser.add_argument("--report-only", action="store_true", help="summarise what the cache holds, run nothing")
     args = parser.parse_args()
     config = Config(
@@ -478,7 +503,15 @@ def main() -> None:
     )
     if not set(config.arms) & set(BASELINES):
         parser.error(f"the arms must include a baseline: {', '.join(BASELINES)}")
-    asked = [("--subspace", config.subspace)] + [("--committee", s) for s in filter(None, config.committee.split(","))]
+    if "=" in config.subspace:
+        try:
+            unknown = set(named_subspaces(config.subspace)) - set(config.gts)
+        except ValueError as err:
+            parser.error(f"--subspace {config.subspace}: {err}")
+        if unknown:
+            parser.error(f"--subspace names ground truths the study does not run: {', '.join(sorted(unknown))}")
+    asked = [("--subspace", config.subspace_of(gt)) for gt in config.gts]
+    asked += [("--committee", s) for s in filter(None, config.committee.split(","))]
     for flag, subspace in asked:
         if problem := _subspace_error(subspace, flag):
             parser.error(problem)

@@ -57,3 +57,37 @@ def test_members_on_derived_columns_are_scored(tmp_path: Path) -> None:
     mse = [m for arm in ("own", "weighted") for m, _se in laptop["arms"][arm].values()]
     assert len(mse) == 4
     assert all(0 <= m < laptop["mse_zero"] for m in mse)
+
+
+def test_per_ground_truth_subspaces_are_checked_and_share_the_cache(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`--subspace table=ee_position,laptop=ee_xy`: each ground truth's runs are keyed as if asked alone."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("suggest_study", ROOT / "experiments" / "suggest_study.py")
+    assert spec is not None
+    assert spec.loader is not None
+    study = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "suggest_study", study)  # its dataclasses look their module up
+    spec.loader.exec_module(study)
+    named = study.Config(subspace="table=ee_position,laptop=ee_xy")
+    assert named.subspace_of("laptop") == "ee_xy"
+    assert named.subspace_of("proxemics") == "positions"
+    assert named.key("laptop", 3, "weighted") == study.Config(subspace="ee_xy").key("laptop", 3, "weighted")
+    assert named.key("table", 3, "own") == study.Config(subspace="ee_position").key("table", 3, "own")
+    assert named.key("laptop", 3, "own") != study.Config(subspace="ee_position").key("laptop", 3, "own")
+    with pytest.raises(ValueError, match="'laptop' is not GROUND_TRUTH=SUBSPACE"):
+        study.named_subspaces("table=ee_position,laptop")
+
+
+@pytest.mark.parametrize(
+    ("subspace", "message"),
+    [
+        ("laptop=ee_nowhere", "--subspace ee_nowhere: unknown column group(s) ee_nowhere"),
+        ("table=ee_position", "--subspace names ground truths the study does not run: table"),
+    ],
+)
+def test_a_bad_per_ground_truth_subspace_is_refused(tmp_path: Path, subspace: str, message: str) -> None:
+    run = _study(tmp_path / "out", "--subspace", subspace)
+    assert run.returncode == 2
+    assert message in run.stderr.splitlines()[-1]
+    assert not (tmp_path / "out").exists()
