@@ -50,6 +50,7 @@ ARMS = ("own", "diverse", "weighted", "disagreement", "confusion", "optimistic",
 SUBSETS = ("all", "above_table")  # score_feature's test-state subsets
 CANDIDATE_SEED = 100  # + seed: the candidate starts of a seed, never the test set's draw
 TEST_SEED = 0
+CHECK_BY = 6  # the issue's check: the baselines' TOTAL-trace MSE reached with at most this many traces
 
 
 #: settings added after earlier studies ran: at these values they are left out of the cache key, which keeps
@@ -375,6 +376,10 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
             errors = [s["arms"][arm][str(n)][1] for n in s["counts"]]
             ax.errorbar(s["counts"], means, yerr=errors, fmt="o-", color=COLOURS[arm], capsize=3, label=LABELS[arm])
         ax.axhline(s["mse_zero"], color="tab:green", linestyle="--", linewidth=1, label="predicting 0")
+        for base in (b for b in BASELINES if b in config.arms):  # the targets the asked starts should reach
+            target = s["arms"][base][str(config.total)][0]
+            ax.axhline(target, color=COLOURS[base], linestyle=":", linewidth=1)
+        ax.axvline(CHECK_BY, color="black", linestyle=":", linewidth=1, label=f"check: by {CHECK_BY} traces")
         ax.set_title(f"{gt} on {config.subspace_of(gt)} ({s['seeds']} seeds)")
         ax.set_xlabel("traces in all")
         ax.set_ylabel(f"raw MSE (clipped, {config.score_on.replace('_', ' ')}), mean ± SE")
@@ -405,8 +410,8 @@ def page(summary: dict[str, Any], config: Config) -> str:
                 lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower"].items())
                 checks.append(
                     f"<li><b>{gt} on {html.escape(s['subspace'])}, {LABELS[arm]}</b> against {LABELS[base]}: "
-                    f"reaches its {config.total}-trace MSE "
-                    f"({c['target']:.4f}) at {c['reaches_it_at'] or 'no count'} traces (target: at most 6); worse "
+                    f"reaches its {config.total}-trace MSE ({c['target']:.4f}) at "
+                    f"{c['reaches_it_at'] or 'no count'} traces (target: at most {CHECK_BY}); worse "
                     f"(mean) at {c['worse_at'] or 'no count'}, beyond 2 SE of the paired differences at "
                     f"{c['significantly_worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
                     f"{s['seeds']}).</li>"
@@ -423,6 +428,8 @@ img {{ max-width: 100%; }}</style></head><body>
 <h1>Asking for informative traces: suggested starts against the teacher's own</h1>
 <p>{html.escape(" ".join(__doc__.split(chr(10) + chr(10))[1].split()))}</p>
 <img alt="MSE vs traces" src="data:image/png;base64,{_figure(summary, config)}">
+<p>Dotted: each baseline's {config.total}-trace MSE in its colour, which the asked starts should reach by
+{CHECK_BY} traces (the vertical line).</p>
 <h2>Checks</h2><ul>{"".join(checks)}</ul>
 <h2>Raw MSE, mean ± SE over seeds</h2>
 <table><tr><th>ground truth</th><th>traces</th>{head}</tr>
