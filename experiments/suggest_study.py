@@ -380,7 +380,7 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
             target = s["arms"][base][str(config.total)][0]
             ax.axhline(target, color=COLOURS[base], linestyle=":", linewidth=1)
         ax.axvline(CHECK_BY, color="black", linestyle=":", linewidth=1, label=f"check: by {CHECK_BY} traces")
-        ax.set_title(f"{gt} on {config.subspace_of(gt)} ({s['seeds']} seeds)")
+        ax.set_title(f"{gt} on {s['subspace']} ({s['seeds']} seeds)")
         ax.set_xlabel("traces in all")
         ax.set_ylabel(f"raw MSE (clipped, {config.score_on.replace('_', ' ')}), mean ± SE")
         ax.set_xticks(s["counts"])
