@@ -20,6 +20,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	bash scripts/ensure-browser.sh
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest
 
 # the slow ones: batches through make and a one-node Slurm cluster, whole simulated sessions
@@ -32,6 +33,7 @@ fuzz: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check ferlctl tests benchmarks
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 experiments: $(STAMP)
 	$(MAKE) $(batch_jobs) -f examples/experiments.mk $(filter-out experiments,$(MAKECMDGOALS))
@@ -49,9 +51,12 @@ clean:
 PAPER_MK := experiments/paper.mk
 BATCH_JOBS ?= $(shell nproc 2>/dev/null || echo 1)
 batch_jobs = $(if $(filter -j%,$(MAKEFLAGS)),,-j$(BATCH_JOBS) --output-sync=target)
-.PHONY: paper-features paper-rewards paper-list-targets slurm-up slurm-down slurm-array
+.PHONY: paper-features paper-36d paper-rewards paper-list-targets slurm-up slurm-down slurm-array
 paper-features: $(STAMP)
 	$(MAKE) $(batch_jobs) -f $(PAPER_MK) paper-features
+
+paper-36d: $(STAMP)
+	$(MAKE) $(batch_jobs) -f $(PAPER_MK) paper-36d
 
 paper-rewards: $(STAMP)
 	$(MAKE) $(batch_jobs) -f $(PAPER_MK) paper-rewards

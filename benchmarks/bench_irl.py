@@ -21,10 +21,11 @@ from ferlctl.evaluate.testset import make_testset
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.reward.demos import Demos, resample
 from ferlctl.reward.irl import IrlOptions, Run, deep_maxent_irl, deep_maxent_irl_runs, write_irl_rewards
+from ferlctl.reward.tasks import true_reward
 from ferlctl.reward.terms import read_reward
 from ferlctl.scene import load_scene
-from ferlctl.simulate.corrections import TASKS
 from ferlctl.simulate.demos import demonstrate
+from ferlctl.tasks import TASKS
 from tests.reward.make_feature import LAPTOP_SCENE
 
 DEMOS = 10
@@ -46,7 +47,7 @@ def run() -> list[Row]:
     states, layout = make_testset(model, scene.objects, 10_000, seed=0)
     with tempfile.TemporaryDirectory() as tmp:
         reward = read_reward(write_irl_rewards(Path(tmp) / "reward", [result], {"stage": "benchmark"})[0])
-        mse = reward_accuracy(reward, TASKS[1].ground_truth(), states, layout)
+        mse = reward_accuracy(reward, true_reward(TASKS[1]), states, layout)
         distance = demo_distance(reward, demos, model=model)
     start = time.process_time()
     deep_maxent_irl_runs([Run(seed, demos) for seed in range(SEEDS)], known, model=model, options=IrlOptions())

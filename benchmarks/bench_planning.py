@@ -18,8 +18,9 @@ import torch
 
 from benchmarks.table import Row
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.planning.pairs import generate_pairs
+from ferlctl.planning.problem import Solver, straight_line
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.terms import make_reward, make_term
 from ferlctl.scene import load_scene
 from tests.reward.make_feature import LAPTOP_SCENE, make_feature
@@ -36,7 +37,7 @@ def run() -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp:
         feature = make_feature(Path(tmp) / "laptop", 0, epochs=30)
         reward = make_reward([make_term("coffee", 0), make_term("table", 10), make_term(str(feature), 10)])
-        planner = Planner(reward, objects, model=model)
+        planner = reward_planner(reward, objects, model=model)
     pairs = generate_pairs(model, PAIRS, seed=0)
     planner.plan(pairs.starts[:2], pairs.goals[:2])  # warm-up
     start = time.process_time()

@@ -40,6 +40,11 @@ from typing import Any
 
 import numpy as np
 
+from ferlctl.evaluate.pages import shell
+from ferlctl.evaluate.pages.figures import img, png, pyplot
+from ferlctl.evaluate.pages.markup import bullets, table
+from ferlctl.evaluate.pages.numbers import mean_se, number
+from ferlctl.evaluate.pages.output import write_page
 from ferlctl.features.options import SuggestOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -359,14 +364,7 @@ LABELS = {
 
 
 def _figure(summary: dict[str, Any], config: Config) -> str:
-    import base64
-    import io
-
-    import matplotlib as mpl
-
-    mpl.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     gts = list(summary)
     figure, axes = plt.subplots(1, len(gts), figsize=(5.2 * len(gts), 4.4), constrained_layout=True, squeeze=False)
     for ax, gt in zip(axes[0], gts, strict=True):
@@ -387,56 +385,43 @@ def _figure(summary: dict[str, Any], config: Config) -> str:
         ax.set_yscale("log")
     handles, labels = axes[0][0].get_legend_handles_labels()
     figure.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=9)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
-    plt.close(figure)
-    return base64.b64encode(buffer.getvalue()).decode()
+    return png(figure)
 
 
 def page(summary: dict[str, Any], config: Config) -> str:
     """study.html: the figure, the per-count table, the checks, and how it was run."""
-    head = "".join(f"<th>{LABELS[a]}</th>" for a in config.arms)
-    rows = []
-    for gt, s in summary.items():
-        for n in s["counts"]:
-            cells = "".join(
-                f"<td>{s['arms'][a][str(n)][0]:.4f} ± {s['arms'][a][str(n)][1]:.4f}</td>" for a in config.arms
-            )
-            rows.append(f"<tr><td>{gt}</td><td>{n}</td>{cells}</tr>")
+    head = ["ground truth", "traces", *(LABELS[a] for a in config.arms)]
+    rows = [
+        [gt, str(n), *(mean_se(dict(zip(("mean", "sem"), s["arms"][a][str(n)], strict=True))) for a in config.arms)]
+        for gt, s in summary.items()
+        for n in s["counts"]
+    ]
     checks = []
     for gt, s in summary.items():
         for arm, against in s["checks"].items():
             for base, c in against.items():
                 lower = ", ".join(f"{n}: {k}" for n, k in c["seeds_lower"].items())
                 checks.append(
-                    f"<li><b>{gt} on {html.escape(s['subspace'])}, {LABELS[arm]}</b> against {LABELS[base]}: "
-                    f"reaches its {config.total}-trace MSE ({c['target']:.4f}) at "
+                    f"<b>{gt} on {html.escape(s['subspace'])}, {LABELS[arm]}</b> against {LABELS[base]}: "
+                    f"reaches its {config.total}-trace MSE ({number(c['target'])}) at "
                     f"{c['reaches_it_at'] or 'no count'} traces (target: at most {CHECK_BY}); worse "
                     f"(mean) at {c['worse_at'] or 'no count'}, beyond 2 SE of the paired differences at "
                     f"{c['significantly_worse_at'] or 'no count'}; seeds where it is lower, by count: {lower} (of "
-                    f"{s['seeds']}).</li>"
+                    f"{s['seeds']})."
                 )
     cpu = ", ".join(f"{gt} {s['cpu_s'] / 60:.0f}" for gt, s in summary.items())
     settings = html.escape(json.dumps(asdict(config)))
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'">
-<title>ferlctl: suggested trace starts</title>
-<style>body {{ font-family: system-ui, sans-serif; max-width: 1320px; margin: 1.5rem auto; padding: 0 1rem; }}
-table {{ border-collapse: collapse; font-size: 0.85rem; }} td, th {{ border: 1px solid #ccc; padding: 0.2rem 0.5rem; }}
-img {{ max-width: 100%; }}</style></head><body>
-<h1>Asking for informative traces: suggested starts against the teacher's own</h1>
+    body = f"""<h1>Asking for informative traces: suggested starts against the teacher's own</h1>
 <p>{html.escape(" ".join(__doc__.split(chr(10) + chr(10))[1].split()))}</p>
-<img alt="MSE vs traces" src="data:image/png;base64,{_figure(summary, config)}">
+{img(_figure(summary, config), "MSE vs traces")}
 <p>Dotted: each baseline's {config.total}-trace MSE in its colour, which the asked starts should reach by
 {CHECK_BY} traces (the vertical line).</p>
-<h2>Checks</h2><ul>{"".join(checks)}</ul>
+<h2>Checks</h2>{bullets(checks)}
 <h2>Raw MSE, mean ± SE over seeds</h2>
-<table><tr><th>ground truth</th><th>traces</th>{head}</tr>
-{"".join(rows)}</table>
+{table(head, rows)}
 <h2>Settings</h2><p><code>{settings}</code>; CPU minutes: {cpu}.</p>
-</body></html>
 """
+    return shell.page("ferlctl: suggested trace starts", body, figures=1)
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -537,7 +522,7 @@ def main() -> None:
     summary = summarise(results, config)
     document = {"config": asdict(config), "summary": summary, "runs": results}
     (args.output / "study.json").write_text(json.dumps(document, indent=1, sort_keys=True) + "\n")
-    (args.output / "study.html").write_text(page(summary, config))
+    write_page(args.output / "study.html", page(summary, config))
     print(f"{args.output / 'study.html'}")
 
 

@@ -1,5 +1,5 @@
 """``python -m ferlctl``: the same entry point as the console script."""
 
-from ferlctl.cli import main
+from ferlctl.cli.app import main
 
 main()

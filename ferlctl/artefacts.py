@@ -6,8 +6,6 @@ import contextlib
 import hashlib
 import json
 import os
-import re
-import shutil
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -16,21 +14,30 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ferlctl import __version__
+from ferlctl import __version__, runtime
 from ferlctl.errors import ArtefactError, UsageError
+from ferlctl.outputs import claimed, regular_files, replaceable, special_kind
 
 
 def sha256_path(path: Path) -> str:
-    """SHA-256 of a file, or of every file below a directory (sorted relative names and contents)."""
+    """SHA-256 of a file, or of every file below a directory (sorted relative names and contents); anything
+    below that is no regular file (a FIFO, a device, a link to one) is refused by name, never read."""
     digest = hashlib.sha256()
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    for file in files:
-        if path.is_dir():
+    directory = path.is_dir()
+    for file in regular_files(path) if directory else [path]:
+        if directory:
             digest.update(file.relative_to(path).as_posix().encode() + b"\0")
         with file.open("rb") as handle:
             for block in iter(lambda: handle.read(1 << 20), b""):
                 digest.update(block)
     return digest.hexdigest()
+
+
+def check_digest(path: Path, expected: object, record: Path) -> None:
+    """Refuse ``path`` when its SHA-256 differs from the one ``record`` holds (silent corruption)."""
+    if isinstance(expected, str) and sha256_path(path) != expected:
+        msg = f"{path}: its SHA-256 differs from the one recorded in {record.name}; the file is corrupt"
+        raise ArtefactError(msg)
 
 
 def provenance(stage: str, inputs: list[Path], parameters: Mapping[str, Any]) -> dict[str, Any]:
@@ -45,18 +52,19 @@ def provenance(stage: str, inputs: list[Path], parameters: Mapping[str, Any]) ->
 
 @contextlib.contextmanager
 def atomic_path(target: Path) -> Iterator[Path]:
-    """Yield a temporary sibling of ``target``; rename it into place only if the block succeeds."""
+    """Yield a temporary sibling of ``target``; it replaces ``target`` only if the block succeeds."""
     target = Path(target)
     with writing(target):
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=_tmp_prefix(target), suffix=".tmp", dir=target.parent)
+        fd, tmp_name = tempfile.mkstemp(prefix=runtime.temporary_prefix(target), suffix=".tmp", dir=target.parent)
         os.close(fd)
     tmp = Path(tmp_name)
     try:
         with writing(target):
             yield tmp
-            _publish_mode(tmp)
-            os.replace(tmp, target)
+            if target.is_dir() and not target.is_symlink():  # a file name was meant; never swallow a folder
+                raise IsADirectoryError(target)
+            _publish(tmp, target)
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -64,20 +72,9 @@ def atomic_path(target: Path) -> Iterator[Path]:
 @contextlib.contextmanager
 def atomic_directory(target: Path) -> Iterator[Path]:
     """Yield a temporary sibling directory; it replaces ``target`` only if the block succeeds."""
-    target = Path(target)
-    with writing(target):
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".tmp", dir=target.parent))
-    try:
-        with writing(target):
-            yield tmp
-            _publish_mode(tmp)
-            if target.exists():
-                shutil.rmtree(target) if target.is_dir() else target.unlink()
-            os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
+    with staged_path(target) as staged:
+        staged.mkdir()
+        yield staged
 
 
 @contextlib.contextmanager
@@ -87,19 +84,27 @@ def staged_path(target: Path) -> Iterator[Path]:
     target = Path(target)
     with writing(target):
         target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".tmp", dir=target.parent))
+        staging = Path(tempfile.mkdtemp(prefix=runtime.temporary_prefix(target), suffix=".tmp", dir=target.parent))
     try:
-        staged = staging / target.name
         with writing(target):
-            yield staged
-            _publish_mode(staged)
-            if target.is_dir():
-                shutil.rmtree(target)
-            elif target.exists():
-                target.unlink()
-            os.replace(staged, target)
+            yield staging / target.name
+            _publish(staging / target.name, target)
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        runtime.remove(staging)
+
+
+def _publish(staged: Path, target: Path) -> None:
+    """Move a finished output into place: under the folder's lock, check again what is at ``target`` now
+    (another process may have written there since the claim), set the old output aside, move the new in;
+    then delete the old one."""
+    _publish_mode(staged)
+    with runtime.folder_lock(target.parent):
+        claim = claimed(target)
+        if claim is not None:
+            replaceable(target, *claim)
+        aside = runtime.replace(staged, target)
+    if aside is not None:
+        runtime.remove(aside)
 
 
 def write_json(path: Path, payload: Mapping[str, Any]) -> None:
@@ -127,9 +132,23 @@ def read_json(path: Path, kind: str) -> dict[str, Any]:
 def write_table(path: Path, table: pa.Table, metadata: Mapping[str, Any]) -> None:
     """Write a Parquet table atomically with JSON metadata entries (``ferlctl.<key>``)."""
     encoded = {f"ferlctl.{k}".encode(): json.dumps(v, sort_keys=True).encode() for k, v in metadata.items()}
+    encoded[_DIGEST_KEY] = json.dumps(_footer_digest(encoded)).encode()
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **encoded})
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+    with atomic_path(path) as tmp:  # page checksums: a flipped bit in the data is found on read
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
+
+
+#: The metadata's own checksum: page checksums cover the data pages, not the footer (a flip in a column's name,
+#: type or row count leaves a column missing or pages unreadable, which readers refuse by name).
+_DIGEST_KEY = b"ferlctl.digest"
+
+
+def _footer_digest(entries: Mapping[bytes, bytes]) -> str:
+    """SHA-256 of the ``ferlctl.*`` metadata entries."""
+    digest = hashlib.sha256()
+    for key in sorted(k for k in entries if k != _DIGEST_KEY):
+        digest.update(key + b"\0" + entries[key] + b"\0")
+    return digest.hexdigest()
 
 
 def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tuple[pa.Table, dict[str, Any]]:
@@ -138,149 +157,29 @@ def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tu
     if not path.exists():
         msg = f"{path}: no such {kind} file"
         raise UsageError(msg)
-    if not path.is_file():
+    if path.is_dir():
         msg = f"{path}: a folder, not a {kind} file"
         raise ArtefactError(msg)
+    if not path.is_file():
+        msg = f"{path}: {special_kind(path.stat().st_mode)}, not a {kind} file"
+        raise ArtefactError(msg)
     try:  # one file, read directly: pq.read_table would import pyarrow.dataset and pandas (~0.4 s)
-        with pq.ParquetFile(path) as parquet:
+        with pq.ParquetFile(path, page_checksum_verification=True) as parquet:
             table = parquet.read()
-    except (pa.ArrowException, OSError) as err:
-        msg = f"{path}: not a readable Parquet {kind} ({err})"
+        raw = {k: v for k, v in (table.schema.metadata or {}).items() if k.startswith(b"ferlctl.")}
+        meta = {k.decode()[len("ferlctl.") :]: json.loads(v) for k, v in raw.items() if k != _DIGEST_KEY}
+    except (pa.ArrowException, OSError, ValueError) as err:
+        msg = f"{path}: not a readable Parquet {kind} ({' '.join(str(err).split())}); the file may be corrupt"
         raise ArtefactError(msg) from None
-    raw = table.schema.metadata or {}
-    meta = {k.decode()[len("ferlctl.") :]: json.loads(v) for k, v in raw.items() if k.startswith(b"ferlctl.")}
+    recorded = raw.pop(_DIGEST_KEY, None)  # artefacts written before the digest carry none
+    if recorded is not None and recorded != json.dumps(_footer_digest(raw)).encode():
+        msg = f"{path}: its metadata differs from what was written; the file is corrupt"
+        raise ArtefactError(msg)
     missing = [k for k in required_keys if k not in meta]
     if missing:
         msg = f"{path}: not a ferlctl {kind} (metadata lacks {', '.join(missing)})"
         raise ArtefactError(msg)
     return table, meta
-
-
-# --- outputs: never an input, never the user's own files, stale temporaries cleared ----------------
-
-#: Marker in the names of ferlctl's temporary files, with the writing process's id.
-_TMP_MARK = ".ferlctl-"
-
-
-def _tmp_prefix(target: Path) -> str:
-    return f".{target.name}{_TMP_MARK}{os.getpid()}-"
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def clear_stale_temporaries(target: Path) -> list[Path]:
-    """Remove temporaries of ``target`` that a killed ferlctl run left behind (its process is gone)."""
-    removed: list[Path] = []
-    if not target.parent.is_dir():
-        return removed
-    for leftover in target.parent.glob(f".{glob_escape(target.name)}{_TMP_MARK}*.tmp"):
-        pid_text = leftover.name[len(f".{target.name}{_TMP_MARK}") :].split("-", 1)[0]
-        if pid_text.isdigit() and not _alive(int(pid_text)):
-            shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
-            removed.append(leftover)
-    return removed
-
-
-def glob_escape(name: str) -> str:
-    """``name`` with glob metacharacters escaped."""
-    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
-
-
-def artefact_kind(path: Path) -> str | None:
-    """What ferlctl artefact ``path`` is (its schema or stage), or None when ferlctl did not write it."""
-    try:
-        if path.is_dir():
-            return _directory_kind(path)
-        if path.suffix == ".json":
-            schema = json.loads(path.read_text()).get("schema")
-            return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None
-        if path.suffix == ".html":  # a page that states its kind in its head
-            found = re.search(rb'<meta name="ferlctl-artefact" content="(ferlctl\.[a-z.-]+)"', path.read_bytes()[:4096])
-            return found.group(1).decode() if found else None
-        if path.suffix == ".csv":  # a ratings CSV names its kind on its first (comment) line
-            with path.open() as handle:
-                first = handle.readline()
-            return first[2:].split()[0] if first.startswith("# ferlctl.") else None
-        if path.suffix == ".parquet":
-            metadata = pq.read_schema(path).metadata or {}
-            stage = json.loads(metadata.get(b"ferlctl.provenance", b"{}")).get("stage")
-            return f"ferlctl.{stage}" if stage else None
-        return _recording_kind(path)
-    except (OSError, ValueError, AttributeError, pa.ArrowException):
-        return None
-
-
-def _directory_kind(path: Path) -> str | None:
-    if (path / "metadata.yaml").is_file():  # a rosbag2 recording ferlctl simulated
-        text = (path / "metadata.yaml").read_text()
-        return "ferlctl.recording" if "ferlctl_version" in text else None
-    for name in ("feature.json", "report.json", "corrections.json", "REWARD.json"):
-        if (path / name).is_file():
-            schema = json.loads((path / name).read_text()).get("schema")
-            return str(schema) if isinstance(schema, str) and schema.startswith("ferlctl.") else None
-    entries = list(path.iterdir())
-    if entries and all(e.name.startswith("seed-") and (e / "feature.json").is_file() for e in entries):
-        return "ferlctl.ensemble"
-    if entries and all(e.name.startswith("seed-") and (e / "REWARD.json").is_file() for e in entries):
-        return _directory_kind(entries[0])  # one reward per seed: the kind of its members
-    return "ferlctl.empty" if not entries else None
-
-
-def _recording_kind(path: Path) -> str | None:
-    with path.open("rb") as handle:
-        head = handle.read(1 << 16)
-    return "ferlctl.recording" if b"ferlctl_version" in head else None
-
-
-def _overlaps(output: Path, source: Path) -> bool:
-    return output == source or source in output.parents or output in source.parents
-
-
-def claim_output(output: Path, kind: str, inputs: list[Path], *, force: bool = False) -> str | None:
-    """Check that ``output`` may be written as a ``kind`` artefact; returns what it will replace, if anything.
-
-    Refused: an output that is, holds or lies inside an input; an existing path ferlctl did not write;
-    another kind of ferlctl artefact unless ``force``; a parent that is a file or not writable.
-    """
-    resolved = Path(os.path.abspath(output))
-    for source in inputs:
-        if _overlaps(resolved, Path(os.path.abspath(source))) or (
-            source.exists() and output.exists() and os.path.samefile(source, output)
-        ):
-            msg = f"{output}: is, holds or lies inside the input {source}; choose another output"
-            raise ArtefactError(msg, parameter="output", value=str(output))
-    parent = resolved.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        msg = f"{output}: cannot be created, {parent} is a file"
-        raise ArtefactError(msg)
-    if not os.access(parent, os.W_OK | os.X_OK):
-        msg = f"{output}: cannot write in {parent} (permission denied)"
-        raise ArtefactError(msg)
-    clear_stale_temporaries(resolved)
-    if not output.exists():
-        return None
-    found = artefact_kind(output)
-    what = "folder" if output.is_dir() else "file"
-    if found is None:
-        msg = f"{output}: an existing {what} that ferlctl did not write; refusing to replace it"
-        raise ArtefactError(msg)
-    if found == "ferlctl.empty":
-        return None
-    if found != kind and not force:
-        held, wanted = found.removeprefix("ferlctl."), kind.removeprefix("ferlctl.")
-        msg = f"{output}: holds a {held}, not a {wanted}; replacing it needs `force`"
-        raise ArtefactError(msg)
-    return f"{found.removeprefix('ferlctl.')} {output}"
 
 
 def _publish_mode(path: Path) -> None:

@@ -132,8 +132,20 @@ def in_subspace(chosen: str, gt: str) -> bool:
     return set(AXES_OF.get(gt, "xyz")) <= held
 
 
+#: ``module:function`` ground truths the person typed in this run: only these are ever imported, so a file
+#: (a REWARD.json, an IRL folder) that names one runs no code. Artefacts name built-ins and entry points.
+_TYPED: set[str] = set()
+
+
+def admit_typed(name: str) -> str:
+    """Allow ``name`` to be imported if it is ``module:function``: the person typed it (a command-line value)."""
+    if ":" in name:
+        _TYPED.add(name)
+    return name
+
+
 def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
-    """A built-in ground truth by name, or a user's ``package.module:function``."""
+    """A built-in ground truth by name, a registered entry point, or a typed ``package.module:function``."""
     if name in BUILTIN:
         return BUILTIN[name]
     from importlib.metadata import entry_points
@@ -142,6 +154,12 @@ def resolve(name: str) -> Callable[[torch.Tensor, StateLayout], torch.Tensor]:
     if name in registered:
         return registered[name].load()  # type: ignore[no-any-return]
     if ":" in name:
+        if name not in _TYPED:
+            msg = (
+                f"ground truth {name!r} names code to import, and a file never runs code: built in are "
+                f"{', '.join(BUILTIN)}; register others as entry points (group {ENTRY_POINT_GROUP})"
+            )
+            raise UsageError(msg)
         module_name, _, attribute = name.partition(":")
         try:
             function = getattr(importlib.import_module(module_name), attribute)

@@ -1,24 +1,33 @@
-"""Process-wide compute settings: torch threads and worker processes, chosen deliberately for small tensors.
+"""Process-wide settings: torch threads and worker processes, and how outputs are replaced among processes.
 
 Worker processes are forked (Linux only): a child starts with the parent's imported modules and
 inputs in its memory, so nothing is re-imported and no input crosses a process boundary; what a
 child sends back is raw bytes (see :func:`run_forked`), never a pickle.
+
+Outputs are replaced under an exclusive ``flock`` on their folder (the open directory itself, so no lock
+file is left beside the user's outputs), held only for the short claim and the final check and rename;
+an existing output is renamed aside before the new one moves in and deleted after, so at every instant
+one complete output is in place, and the next run restores or clears what a killed writer left.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import select
+import shutil
 import signal
 import sys
 import traceback
+from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 from ferlctl import errors
 from ferlctl.errors import FerlError, UsageError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Iterator, Sequence
 
 #: Whether worker processes can be forked here (macOS forbids fork after some system libraries, Windows has none).
 CAN_FORK = sys.platform.startswith("linux")
@@ -176,3 +185,87 @@ def _outcome(message: bytes, status: int, name: str) -> bytes:
     code = os.waitstatus_to_exitcode(status)
     how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
     raise FerlError(f"{name} died before finishing ({how})")
+
+
+# --- replacing outputs: a lock per folder, the old output set aside until the new one is in place ---
+
+#: Marker in the names of ferlctl's temporaries (``.<name>.ferlctl-<pid>-<random>.tmp``) and of an old
+#: output set aside while its replacement moves in (``.<name>.ferlctl-<pid>.aside``).
+TMP_MARK = ".ferlctl-"
+_held: set[Path] = set()
+
+
+def temporary_prefix(target: Path) -> str:
+    """The name prefix of this process's temporaries for ``target``."""
+    return f".{target.name}{TMP_MARK}{os.getpid()}-"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``folder`` (re-entrant within this process); on a filesystem that
+    refuses locks (some network mounts) the block runs unlocked, as ferlctl always did there."""
+    key = Path(os.path.realpath(folder))
+    if key in _held:
+        yield
+        return
+    fd = os.open(key, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        with contextlib.suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        _held.add(key)
+        yield
+    finally:
+        _held.discard(key)
+        os.close(fd)  # releases the lock
+
+
+def replace(staged: Path, target: Path) -> Path | None:
+    """Move ``staged`` to ``target`` (call under :func:`folder_lock`); returns the old output set aside,
+    for the caller to delete, when one had to be (a folder, or a file replaced by a folder)."""
+    if os.path.lexists(target) and (staged.is_dir() or (target.is_dir() and not target.is_symlink())):
+        aside = target.with_name(f".{target.name}{TMP_MARK}{os.getpid()}.aside")
+        os.rename(target, aside)
+        os.rename(staged, target)
+        return aside
+    os.replace(staged, target)  # a file over a file (or nothing): atomic by itself
+    return None
+
+
+def remove(path: Path) -> None:
+    """Delete a file, link or folder tree (missing is fine)."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clear_leftovers(target: Path) -> list[Path]:
+    """What killed ferlctl runs left of ``target`` (call under :func:`folder_lock`): temporaries are removed,
+    and an old output set aside is put back if nothing replaced it, else removed. Returns the paths handled."""
+    handled: list[Path] = []
+    prefix = f".{target.name}{TMP_MARK}"
+    if not target.parent.is_dir():
+        return handled
+    for leftover in sorted(target.parent.iterdir()):
+        name = leftover.name
+        if not name.startswith(prefix) or not name.endswith((".tmp", ".aside")):
+            continue
+        pid_text = name[len(prefix) :].split("-", 1)[0].removesuffix(".aside")
+        if not pid_text.isdigit() or _alive(int(pid_text)):
+            continue
+        if name.endswith(".aside") and not os.path.lexists(target):
+            os.rename(leftover, target)  # the writer died between its two renames: the old output returns
+        else:
+            remove(leftover)
+        handled.append(leftover)
+    return handled

@@ -8,14 +8,24 @@ or a list of positions taken in turn); only the simulated teacher reads it, ever
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ferlctl.errors import UsageError
+from ferlctl.inputs import load_yaml, read_user_text
 
 Objects = dict[str, tuple[float, float, float]]
 _AXES = ("x", "y", "z")
+#: An object's name becomes column names (``laptop.x``): a word of letters, digits, ``_`` and ``-``.
+OBJECT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]*")
+#: More objects than any table top holds; each one adds three raw-state columns.
+MAX_OBJECTS = 256
+#: The longest ``per_trace`` list of positions (one per simulated trace, taken in turn).
+MAX_POSITIONS = 10_000
+#: A scene of MAX_OBJECTS objects with long position lists is well under this.
+MAX_SCENE_BYTES = 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -63,13 +73,21 @@ def parse_objects(raw: Any, where: str) -> Objects:
     if not isinstance(raw, dict):
         msg = f"{where}: objects must be a mapping of name to [x, y, z]"
         raise UsageError(msg)
+    if len(raw) > MAX_OBJECTS:
+        msg = f"{where}: {len(raw)} objects, more than the {MAX_OBJECTS} a scene may hold"
+        raise UsageError(msg)
     objects: Objects = {}
     for name, xyz in raw.items():
+        if not (isinstance(name, str) and OBJECT_NAME.fullmatch(name)):
+            msg = f"{where}: object name {name!r} must be a word (a letter, then letters, digits, _ or -)"
+            raise UsageError(msg)
         if not (isinstance(xyz, list | tuple) and len(xyz) == 3):
             msg = f"{where}: object {name!r} needs [x, y, z], got {xyz!r}"
             raise UsageError(msg)
         try:
-            values = tuple(float(v) for v in xyz)
+            if any(isinstance(v, bool) for v in xyz):  # float(True) is 1.0: a flag is no coordinate
+                raise TypeError
+            values = tuple(float(v) for v in xyz)  # numbers, or numeric text (a segments CSV's cells)
         except (TypeError, ValueError):
             msg = f"{where}: object {name!r} has a non-numeric coordinate in {xyz!r}"
             raise UsageError(msg) from None
@@ -80,9 +98,17 @@ def parse_objects(raw: Any, where: str) -> Objects:
     return objects
 
 
+def _positions(spec: list[Any], where: str) -> list[tuple[float, float, float]]:
+    """A list of [x, y, z] positions, each checked as an object's position is."""
+    if len(spec) > MAX_POSITIONS:
+        msg = f"{where}: {len(spec)} positions, more than the {MAX_POSITIONS} a list may hold"
+        raise UsageError(msg)
+    return list(parse_objects({f"position{k}": p for k, p in enumerate(spec)}, where).values())
+
+
 def _finite_pair(bounds: Any) -> tuple[float, float] | None:
     """``[low, high]`` as finite floats with low <= high, else None."""
-    if not (isinstance(bounds, list) and len(bounds) == 2):
+    if not (isinstance(bounds, list) and len(bounds) == 2) or any(isinstance(b, bool) for b in bounds):
         return None
     try:
         low, high = float(bounds[0]), float(bounds[1])
@@ -102,8 +128,8 @@ def parse_placements(raw: Any, objects: Objects, where: str) -> dict[str, Placem
             msg = f"{where}: per_trace names {name!r}, which is not among the scene's objects"
             raise UsageError(msg)
         if isinstance(spec, list) and spec:
-            listed = parse_objects({f"{name} #{k}": p for k, p in enumerate(spec)}, f"{where} per_trace")
-            placements[str(name)] = Placement(positions=tuple(listed.values()))
+            listed = _positions(spec, f"{where} per_trace {name}")
+            placements[str(name)] = Placement(positions=tuple(listed))
             continue
         if not (isinstance(spec, dict) and spec and set(spec) <= set(_AXES)):
             msg = f"{where}: per_trace {name!r} needs a list of [x, y, z] or ranges like x: [low, high]"
@@ -121,16 +147,7 @@ def parse_placements(raw: Any, objects: Objects, where: str) -> dict[str, Placem
 
 def load_scene(path: Path) -> Scene:
     """Read a scene YAML file (see schemas/scene.md)."""
-    import yaml
-
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        msg = f"{path}: no such scene file"
-        raise UsageError(msg) from None
-    except yaml.YAMLError as err:
-        msg = f"{path}: not valid YAML ({str(err).splitlines()[0]})"
-        raise UsageError(msg) from None
+    raw = load_yaml(read_user_text(Path(path), "scene file", limit=MAX_SCENE_BYTES), str(path))
     if not isinstance(raw, dict) or "objects" not in raw:
         msg = f"{path}: a scene needs an 'objects' mapping"
         raise UsageError(msg)

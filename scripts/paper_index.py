@@ -8,6 +8,13 @@ import html
 import json
 from pathlib import Path
 
+from ferlctl.evaluate.pages import shell
+from ferlctl.evaluate.pages.markup import table
+from ferlctl.evaluate.pages.numbers import number
+from ferlctl.evaluate.pages.output import write_page
+
+HEAD = ["study", "ground truth", "recording", "start/end labels", "MSE_norm by N", "selection chose truth", "note"]
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -30,7 +37,8 @@ def main() -> None:
         rep = json.loads((runs / name / "report" / "report.json").read_text())
         groups = rep.get("groups", {})
         curve = "; ".join(
-            f"{n}: {g['all']['mse_norm']['mean']:.3f} ± {g['all']['mse_norm']['sem']:.3f} ({g['all']['mse_norm']['n']})"
+            f"{n}: {number(g['all']['mse_norm']['mean'])} ± {number(g['all']['mse_norm']['sem'])} "
+            f"({g['all']['mse_norm']['n']})"
             for n, g in sorted(groups.items(), key=lambda kv: int(kv[0]))
         )
         members = rep.get("features", [])
@@ -43,12 +51,8 @@ def main() -> None:
             if t["selected"]:
                 sel = f"{t['correct']} of {t['selected']} (holding {t['truth_subspace']})"
                 picked = {k: picked[k] + t[k] for k in picked}
-        rows.append(
-            f"<tr><td><a href='{html.escape(name)}/report/report.html'>{html.escape(name)}</a></td>"
-            f"<td>{html.escape(gt)}</td><td>{html.escape(recording)}</td><td>{html.escape(labels)}</td>"
-            f"<td>{html.escape(curve)}</td>"
-            f"<td>{html.escape(sel)}</td><td>{html.escape(note)}</td></tr>"
-        )
+        link = f'<a href="{html.escape(name)}/report/report.html">{html.escape(name)}</a>'
+        rows.append([link, *(html.escape(c) for c in (gt, recording, labels, curve, sel, note))])
         md.append(f"| [{name}]({name}/report/report.html) | {gt} | {recording} | {labels} | {curve} | {sel} | {note} |")
     after = []
     if picked["selected"]:
@@ -56,27 +60,20 @@ def main() -> None:
         after.append(f"Selection over all studies: {picked['correct']} of {picked['selected']} runs ({share:.0f} %).")
     links = [link.split("|", 1) for link in a.link]
     md += ["", *after, *(f"- [{text}]({href})" for text, href in links)]
-    page = (
-        "<!doctype html><meta charset='utf-8'><title>FERL feature study</title>"
-        "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:4px;vertical-align:top}"
-        "table{border-collapse:collapse}</style><h1>FERL feature study</h1>"
+    body = (
+        "<h1>FERL feature study</h1>"
         "<p>MSE_norm on the uniform test set by number of traces N (mean ± standard error over seeds, "
         "number of seeds in parentheses); read the constant-predictor columns in each report beside it. "
         "Selection: runs with N ≥ 2 where automatic subspace selection chose a subspace holding every column "
         "the ground truth reads "
         "(runs with one trace reuse a selection made on all traces).</p>"
-        "<table><tr><th>study</th><th>ground truth</th><th>recording</th><th>start/end labels</th>"
-        "<th>MSE_norm by N</th><th>selection chose truth</th><th>note</th></tr>"
-        + "".join(rows)
-        + "</table>\n"
+        + table(HEAD, rows, "facts")
         + "".join(f"<p>{html.escape(line)}</p>" for line in after)
-        + "".join(f"<p><a href='{html.escape(href)}'>{html.escape(text)}</a></p>" for text, href in links)
+        + "".join(f'<p><a href="{html.escape(href)}">{html.escape(text)}</a></p>' for text, href in links)
     )
-    from ferlctl.artefacts import atomic_path  # the index is an output like any other: written whole or not at all
-
-    for path, text in ((Path(a.output), page), (Path(a.output).with_suffix(".md"), "\n".join(md) + "\n")):
-        with atomic_path(path) as tmp:
-            tmp.write_text(text)
+    # the index is an output like any other: written whole or not at all
+    write_page(Path(a.output), shell.page("FERL feature study", body, figures=0))
+    write_page(Path(a.output).with_suffix(".md"), "\n".join(md) + "\n")
     print(f"index: {a.output}")
 
 

@@ -8,19 +8,24 @@ import html
 import json
 from pathlib import Path
 
+from ferlctl.evaluate.pages import shell
+from ferlctl.evaluate.pages.markup import table
+from ferlctl.evaluate.pages.numbers import mean_se
+from ferlctl.evaluate.pages.output import write_page
+
 
 def _curve(methods: dict, method: str) -> str:
     entry = methods.get(method)
     if not entry:
         return "-"
     points = sorted(entry["mse"].items(), key=lambda kv: int(kv[0]) if kv[0].isdigit() else -1)
-    return "; ".join(f"{n}: {m['mean']:.3f} ± {m['sem']:.3f}" for n, m in points)
+    return "; ".join(f"{n}: {mean_se(m)}" for n, m in points)
 
 
 def _regret(methods: dict, method: str) -> str:
     entry = methods.get(method) or {}
     b = entry.get("behaviour")
-    return f"{b['regret']['mean']:.3f} ± {b['regret']['sem']:.3f}" if b else "-"
+    return mean_se(b["regret"]) if b else "-"
 
 
 def _verdicts(found: dict) -> str:
@@ -70,28 +75,18 @@ def main() -> None:
             _verdicts(report["hypotheses"]),
         ]
         link = f"task{task}/report/report.html"
-        rows.append(
-            "<tr>"
-            + f"<td><a href='{link}'>{html.escape(cells[0])}</a></td>"
-            + "".join(f"<td>{html.escape(c)}</td>" for c in cells[1:])
-            + "</tr>"
-        )
+        rows.append([f'<a href="{link}">{html.escape(cells[0])}</a>', *(html.escape(c) for c in cells[1:])])
         md.append("| " + " | ".join([f"[{cells[0]}]({link})", *cells[1:]]) + " |")
-    page = (
-        "<!doctype html><meta charset='utf-8'><title>FERL reward comparison</title>"
-        "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:4px;vertical-align:top}"
-        "table{border-collapse:collapse}</style><h1>FERL vs ME-IRL rewards</h1>"
+    body = (
+        "<h1>FERL vs ME-IRL rewards</h1>"
         "<p>Reward MSE between min-max normalised learned and true costs on uniform test states, by number of "
         "traces (FERL) or demonstrations (ME-IRL), mean ± standard error over seeds; regret of the plans under "
         "the rewards with the most data (0 = best plan known, 1 = straight line). The hypotheses are checked "
-        "on these numbers and reported whichever way they come out.</p>"
-        "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>\n"
+        "on these numbers and reported whichever way they come out.</p>" + table(head, rows, "facts")
     )
-    from ferlctl.artefacts import atomic_path  # the index is an output like any other: written whole or not at all
-
-    for path, text in ((Path(a.output), page), (Path(a.output).with_suffix(".md"), "\n".join(md) + "\n")):
-        with atomic_path(path) as tmp:
-            tmp.write_text(text)
+    # the index is an output like any other: written whole or not at all
+    write_page(Path(a.output), shell.page("FERL reward comparison", body, figures=0))
+    write_page(Path(a.output).with_suffix(".md"), "\n".join(md) + "\n")
     print(f"index: {a.output}")
 
 

@@ -42,7 +42,7 @@ def test_stage_modules_do_not_import_the_app_and_only_the_cli_prints() -> None:
         assert not calls, path
 
 
-PACKAGES = ["recordings", "kinematics", "features", "evaluate", "simulate", "planning", "reward"]
+PACKAGES = ["recordings", "kinematics", "features", "evaluate", "simulate", "planning", "reward", "teach"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -29,7 +29,7 @@ def test_ground_truth_matches_the_definitions_on_the_shared_arrays(shared: Path,
 
 def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from ferlctl.errors import UsageError
-    from ferlctl.groundtruth import resolve
+    from ferlctl.groundtruth import admit_typed, resolve
 
     (tmp_path / "lab_features.py").write_text(
         "def shelf(states, layout):\n    return (states[:, layout.columns.index(layout.ee_frame + '.z')] - 0.4).abs()\n"
@@ -37,10 +37,12 @@ def test_users_register_their_own_ground_truth(tmp_path: Path, monkeypatch: pyte
     monkeypatch.syspath_prepend(str(tmp_path))
     layout = RawStateBuilder(RobotModel.load(), []).layout
     states = RawStateBuilder(RobotModel.load(), [])(torch.zeros(3, 7, dtype=torch.float64))
-    values = evaluate_gt("lab_features:shelf", states, layout)
+    with pytest.raises(UsageError, match="names code to import"):  # nobody typed it yet
+        evaluate_gt("lab_features:shelf", states, layout)
+    values = evaluate_gt(admit_typed("lab_features:shelf"), states, layout)
     assert torch.allclose(values, torch.ones(3, dtype=torch.float64))
     with pytest.raises(UsageError, match="cannot import"):
-        resolve("lab_features:nope")
+        resolve(admit_typed("lab_features:nope"))
 
 
 def test_any_group_of_positions_holding_the_feature_s_axes_is_its_subspace() -> None:

@@ -1,7 +1,1 @@
-"""The command line (``ferlctl``): see :mod:`ferlctl.cli.app`."""
-
-from __future__ import annotations
-
-from ferlctl.cli.app import app, main
-
-__all__ = ["app", "main"]
+"""The command line (``ferlctl``): the typer app is :mod:`ferlctl.cli.app`, one module per command group beside it."""

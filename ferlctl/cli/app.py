@@ -15,7 +15,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from ferlctl import __version__
-from ferlctl.cli import corrections, evaluate, features, ingest, irl, reward, simulate, states, suggest
+from ferlctl.cli import corrections, evaluate, features, ingest, irl, reward, simulate, states, suggest, teach
 from ferlctl.cli.options import flag, render_message, render_value
 from ferlctl.errors import FerlError
 
@@ -72,8 +72,8 @@ COMMANDS: list[tuple[typer.Typer, str, Callable[..., None]]] = [
     (app, "testset", evaluate.testset),
     (app, "evaluate", evaluate.evaluate),
     (simulate_app, "traces", simulate.simulate_traces),
-    (simulate_app, "corrections", corrections.simulate_corrections),
-    (simulate_app, "demos", irl.simulate_demos),
+    (simulate_app, "corrections", simulate.simulate_corrections),
+    (simulate_app, "demos", simulate.simulate_demos),
     (reward_app, "init", reward.reward_init),
     (reward_app, "show", reward.reward_show),
     (app, "pairs", reward.pairs),
@@ -82,6 +82,7 @@ COMMANDS: list[tuple[typer.Typer, str, Callable[..., None]]] = [
     (app, "irl", irl.irl),
     (app, "learn-reward", irl.learn_reward),
     (app, "evaluate-reward", irl.evaluate_reward),
+    (app, "teach", teach.teach),
 ]
 for group, name, function in COMMANDS:
     group.command(name, cls=Command)(function)
@@ -113,16 +114,20 @@ def message(err: FerlError) -> str:
     return f"{flag(err.parameter)} {render_value(err.value)}: {text}"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: the run ends as on Ctrl-C (temporary files removed on the way out), with the shell's 143."""
+
+
 def _terminate(signum: int, _frame: object) -> None:
-    """SIGTERM ends a run like Ctrl-C: temporary files are removed on the way out."""
-    raise KeyboardInterrupt
+    raise Terminated
 
 
 def main() -> None:
     """Console entry point: user errors become one line on stderr and a non-zero exit code."""
     from ferlctl.cli import display
 
-    signal.signal(signal.SIGTERM, _terminate)
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:  # an ignored signal (nohup, a batch) stays so
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         app()  # standalone: usage errors exit 2 with click's message
     except SystemExit as done:
@@ -132,6 +137,12 @@ def main() -> None:
     except FerlError as err:
         display.error(message(err))
         sys.exit(err.exit_code)
+    except OSError as err:  # a path the system refuses (a 256-character name): one line like any other error
+        display.error(f"{err.filename}: {err.strerror or err}" if err.filename else f"{err.strerror or err}")
+        sys.exit(1)
+    except Terminated:
+        display.error("terminated; nothing was written")
+        sys.exit(128 + signal.SIGTERM)
     except KeyboardInterrupt:
         display.error("interrupted; nothing was written")
-        sys.exit(130)
+        sys.exit(128 + signal.SIGINT)

@@ -1,4 +1,4 @@
-"""``ferlctl correct`` (Algorithm 1's update from physical corrections) and ``ferlctl simulate corrections``."""
+"""``ferlctl correct``: Algorithm 1's update of a reward from physical corrections."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from typing import Annotated
 import typer
 
 from ferlctl.cli.options import ForceOption, SceneOption, claim, parameters
-from ferlctl.vocabulary import Format
 
 #: Exit status of ``correct`` when a push is unexplained by the reward's features (Algorithm 1: ask for traces).
 UNEXPLAINED = 3
@@ -53,13 +52,14 @@ def correct(
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
     from ferlctl.errors import UsageError
-    from ferlctl.recordings.corrections import load_correction
+    from ferlctl.recordings.corrections_parquet import load_correction
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
 
     inputs = [reward, correction, scene, expand, truth]
     claim(output, "ferlctl.reward", inputs, force=force)
-    from ferlctl.reward.beliefs import REPORT_SCHEMA, BeliefGrid, write_report
+    from ferlctl.evaluate.belief_report import REPORT_SCHEMA, write_report
+    from ferlctl.reward.beliefs import BeliefGrid
     from ferlctl.reward.confidence import THRESHOLD
     from ferlctl.reward.correct import CorrectOptions, correct_recording
     from ferlctl.reward.corrections import Rule
@@ -112,46 +112,3 @@ def correct(
         raise typer.Exit(UNEXPLAINED)
     write_reward(output, steps[-1].reward)
     display.out.print(f"written: {output}")
-
-
-def simulate_corrections(
-    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder of correction recordings.")],
-    task: Annotated[
-        int, typer.Option(metavar="1|2|3", help="The paper's task: 1 laptop, 2 table, 3 proxemics unknown.")
-    ],
-    scene: SceneOption = None,
-    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of pushes (one recording each).")] = 3,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the pairs and the pushes.")] = 0,
-    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
-    force: ForceOption = False,
-) -> None:
-    """A simulated person pushes the robot toward the true reward; writes recordings and both rewards."""
-    from ferlctl.artefacts import provenance, staged_path, write_json
-    from ferlctl.cli import display
-    from ferlctl.runtime import set_threads
-    from ferlctl.scene import Scene, load_scene
-
-    claim(output, "ferlctl.corrections", [scene], force=force)
-    from ferlctl.kinematics.model import RobotModel
-    from ferlctl.reward.terms import write_reward
-    from ferlctl.simulate.corrections import TASKS
-    from ferlctl.simulate.corrections import simulate_corrections as run
-
-    set_threads(1)
-    loaded = load_scene(scene) if scene else Scene({})
-    with staged_path(output) as target:
-        pushes = run(target, RobotModel.load(None, None), loaded, task, count, seed=seed, fmt=fmt)
-        write_reward(target / "initial.json", TASKS[task].initial())
-        write_reward(target / "truth.json", TASKS[task].ground_truth())
-        manifest = {
-            "schema": "ferlctl.corrections",
-            "recordings": sorted(p.name for p in target.iterdir() if p.name.startswith("correction-")),
-            "provenance": provenance(
-                "simulate corrections", [p for p in (scene,) if p], {"task": task, "n": count, "seed": seed}
-            ),
-        }
-        write_json(target / "corrections.json", manifest)
-    display.out.print(
-        f"{output}: {len(pushes)} correction recording(s) of task {task}; the robot's reward initial.json, "
-        "the person's truth.json"
-    )

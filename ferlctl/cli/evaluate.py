@@ -7,13 +7,24 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, OutputFile, RobotOption, SceneOption, UrdfOption, claim, parameters
+from ferlctl.cli.options import (
+    ForceOption,
+    OutputFile,
+    RobotOption,
+    SceneOption,
+    UrdfOption,
+    claim,
+    parameters,
+    seed_option,
+    typed_ground_truth,
+)
 
 GtOption = Annotated[
     str,
     typer.Option(
         metavar="NAME",
         help="Ground truth: table, coffee, laptop, human, proxemics, between_objects, or module:function.",
+        callback=typed_ground_truth,
     ),
 ]
 
@@ -24,7 +35,7 @@ def testset(
     robot: RobotOption = None,
     urdf: UrdfOption = None,
     n: Annotated[int, typer.Option("-n", metavar="N", help="Number of test states.")] = 10_000,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the joint-angle draw.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the joint-angle draw.")] = 0,
     above_table: Annotated[
         bool, typer.Option("--above-table", help="Keep only states with the end effector above the table.")
     ] = False,
@@ -79,8 +90,9 @@ def evaluate(
     from ferlctl.runtime import set_threads
 
     claim(output, "ferlctl.report", [testset, *feature_dirs], force=force)
-    from ferlctl.evaluate.scoring import constant_warnings, write_report
-    from ferlctl.evaluate.scoring import evaluate as run_evaluate
+    from ferlctl.evaluate.report import evaluate as run_evaluate
+    from ferlctl.evaluate.report import write_report
+    from ferlctl.evaluate.scoring import constant_warnings
 
     set_threads(1)
     with display.progress_bar("") as bar:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -20,6 +20,9 @@ from ferlctl.cli.options import (
 from ferlctl.errors import UsageError
 from ferlctl.recordings.options import CorrectionOptions, IngestOptions
 from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 _DEFAULTS = IngestOptions()
 _CORRECTIONS = CorrectionOptions()
@@ -136,7 +139,7 @@ def ingest(
     recorded = parameters(locals(), exclude=("inputs", "force"))
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
-    from ferlctl.recordings.dataset import ingest as run_ingest
+    from ferlctl.recordings.ingest_stage import ingest as run_ingest
     from ferlctl.scene import load_scene
 
     _check_kind(kind, recorded)
@@ -203,7 +206,7 @@ def _ingest_corrections(
     """``ingest --kind corrections``: one correction recording -> the corrections Parquet."""
     from ferlctl.artefacts import provenance, write_table
     from ferlctl.cli import display
-    from ferlctl.recordings.corrections import corrections_artefact
+    from ferlctl.recordings.corrections_parquet import corrections_artefact
 
     if len(inputs) != 1 or (inputs[0].is_dir() and not (inputs[0] / "metadata.yaml").is_file()):
         msg = f"{', '.join(map(str, inputs))}: ingest one correction recording at a time, not a folder or a list"
@@ -215,23 +218,35 @@ def _ingest_corrections(
         "provenance": provenance("ingest", artefact.inputs, recorded),
     }
     write_table(output, artefact.table, meta)
-    table = artefact.table.to_pandas()
     joints = artefact.facts["joints"]
     display.table(
         f"{output}: {artefact.facts['push_count']} push(es), {artefact.facts['sample_count']} torque samples",
         ("push", "plan", "from (s)", "to (s)", "samples", "max |u_H| (N m)"),
-        (
-            (
-                str(push),
-                "-" if rows["plan"].iloc[0] < 0 else str(rows["plan"].iloc[0]),
-                f"{rows['time_s'].min():.2f}",
-                f"{rows['time_s'].max():.2f}",
-                str(len(rows)),
-                f"{rows[joints].abs().to_numpy().max():.3g}",
-            )
-            for push, rows in table.groupby("push")
-        ),
+        _push_rows(artefact.table, joints),
         right=("push", "plan", "from (s)", "to (s)", "samples", "max |u_H| (N m)"),
     )
     baseline = ", ".join(f"{b:.3g}" for b in artefact.facts["baseline"])
     display.out.print(f"joints: {', '.join(joints)}; u_H = effort - baseline ({baseline} N m)")
+
+
+def _push_rows(table: pa.Table, joints: list[str]) -> list[tuple[str, ...]]:
+    """One summary row per push of a corrections table: its plan, time span, samples and largest torque."""
+    import numpy as np
+
+    push, plan, times = (table[c].to_numpy() for c in ("push", "plan", "time_s"))
+    torques = np.abs(np.stack([table[j].to_numpy() for j in joints], 1))
+    rows: list[tuple[str, ...]] = []
+    for label in np.unique(push).tolist():
+        run = push == label
+        owner = int(plan[run][0])
+        rows.append(
+            (
+                str(label),
+                "-" if owner < 0 else str(owner),
+                f"{times[run].min():.2f}",
+                f"{times[run].max():.2f}",
+                str(int(run.sum())),
+                f"{torques[run].max():.3g}",
+            )
+        )
+    return rows

@@ -1,9 +1,8 @@
-"""Rewards from demonstrations: ``irl`` (the deep ME-IRL baseline), ``learn-reward`` (FERL's weights only),
-``evaluate-reward`` (the paper's two metrics) and ``simulate demos``."""
+"""Rewards from demonstrations: ``irl`` (the deep ME-IRL baseline), ``learn-reward`` (FERL's weights only) and
+``evaluate-reward`` (the paper's two metrics)."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -12,7 +11,7 @@ import typer
 
 from ferlctl.cli.options import ForceOption, SceneOption, claim, parameters
 from ferlctl.errors import UsageError
-from ferlctl.vocabulary import Behaviours, Format, Sampling
+from ferlctl.vocabulary import Behaviours, Sampling
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
@@ -183,8 +182,9 @@ def evaluate_reward(
 ) -> None:
     """The paper's reward comparison: reward MSE against the amount of data, behaviour regret, reward maps."""
     recorded = parameters(locals(), exclude=("rewards", "force"))
-    from ferlctl.artefacts import atomic_directory, provenance
+    from ferlctl.artefacts import provenance
     from ferlctl.cli import display
+    from ferlctl.evaluate.pages.output import write_report
     from ferlctl.evaluate.reward_report import build_reward_page
     from ferlctl.evaluate.rewards import study_rewards
     from ferlctl.kinematics.model import RobotModel
@@ -217,10 +217,7 @@ def evaluate_reward(
         )
     inputs = [*files, truth, testset, *(p for p in (pairs_file, scene) if p is not None)]
     study.document["provenance"] = provenance("evaluate-reward", inputs, recorded)
-    page = build_reward_page(study, states, plane_of)
-    with atomic_directory(output) as tmp:
-        (tmp / "report.json").write_text(json.dumps(study.document, indent=2, sort_keys=True) + "\n")
-        (tmp / "report.html").write_text(page)
+    write_report(output, study.document, build_reward_page(study, states, plane_of))
     rows = []
     for method, entry in study.document["methods"].items():
         planned = entry["behaviour"]
@@ -231,36 +228,3 @@ def evaluate_reward(
     display.table(
         f"{output}: {len(files)} reward(s) against {truth}", ("method", "N", "seeds", "reward MSE", "mean regret"), rows
     )
-
-
-def simulate_demos(
-    output: Annotated[Path, typer.Option("-o", "--output", metavar="PATH", help="Recording to write.")],
-    task: Annotated[int, typer.Option(metavar="1|2|3", help="The paper's task whose true reward is demonstrated.")],
-    scene: SceneOption = None,
-    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of demonstrations.")] = 10,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of pairs and noise.")] = 0,
-    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
-    force: ForceOption = False,
-) -> None:
-    """Near-optimal demonstrations under a task's true reward (the planner with restarts and noise)."""
-    from ferlctl.artefacts import staged_path
-    from ferlctl.cli import display
-    from ferlctl.runtime import set_threads
-    from ferlctl.scene import Scene, load_scene
-
-    claim(output, "ferlctl.recording", [scene], force=force)
-    from ferlctl.kinematics.model import RobotModel
-    from ferlctl.simulate.demos import simulate_demos as run
-
-    set_threads(1)
-    with staged_path(output) as target:
-        made = run(
-            target,
-            RobotModel.load(None, None),
-            load_scene(scene) if scene else Scene({}),
-            task,
-            count,
-            seed=seed,
-            fmt=fmt,
-        )
-    display.out.print(f"{output}: {len(made.demos)} demonstrations of task {task}; ingest with --kind demos")

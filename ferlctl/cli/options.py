@@ -74,6 +74,18 @@ def parse_floats(text: str | None, parameter: str) -> tuple[float, ...] | None:
 MAX_SEED = 2**32 - 1
 
 
+def seed_value(seed: int) -> int:
+    """A ``seed`` option's callback: a seed numpy and torch both take, else a one-line usage error."""
+    if not 0 <= seed <= MAX_SEED:
+        raise UsageError(f"seeds run from 0 to {MAX_SEED}", parameter="seed", value=seed)
+    return seed
+
+
+def seed_option(text: str) -> Any:
+    """A command's ``seed`` option, checked as it is parsed."""
+    return typer.Option(metavar="SEED", callback=seed_value, help=text)
+
+
 def parse_seeds(text: str) -> tuple[int, ...]:
     """``0``, ``0,3,5`` or ``0-9``."""
     seeds: list[int] = []
@@ -167,9 +179,18 @@ def claim(output: Path, kind: str, inputs: Sequence[Path | None], *, force: bool
 
     Commands call it before importing torch (about 2 s), so a missing input or a refused output answers at once.
     """
-    from ferlctl.artefacts import claim_output
     from ferlctl.cli import display
+    from ferlctl.outputs import claim_output
 
     replaced = claim_output(output, kind, [p for p in inputs if p is not None], force=force)
     if replaced:
         display.on_success(f"replaced the existing {replaced}")
+
+
+def typed_ground_truth(name: str | None) -> str | None:
+    """A ground truth the person typed: ``module:function`` may then be imported (one a file names may not)."""
+    if name is not None:
+        from ferlctl.groundtruth import admit_typed
+
+        admit_typed(name)
+    return name

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, parameters, parse_floats
+from ferlctl.cli.options import ForceOption, OutputFile, SceneOption, claim, parameters, parse_floats, seed_option
 from ferlctl.errors import UsageError
 from ferlctl.vocabulary import Format
 
@@ -90,7 +90,7 @@ def _show_terms(title: str, reward: object) -> None:
 def pairs(
     output: OutputFile,
     n: Annotated[int, typer.Option("-n", metavar="N", help="Number of start-goal pairs.")] = 100,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the uniform joint draw.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the uniform joint draw.")] = 0,
     min_distance: Annotated[
         float, typer.Option(metavar="M", help="Keep pairs whose end effector moves more than this (m).")
     ] = _MIN_DISTANCE,
@@ -129,7 +129,7 @@ def plan(
     restarts: Annotated[
         int, typer.Option(metavar="N", help="Random restarts besides the straight line; the best plan is kept.")
     ] = 0,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the restarts.")] = 0,
+    seed: Annotated[int, seed_option("Seed of the restarts.")] = 0,
     recording: Annotated[
         Path | None, typer.Option(metavar="PATH", help="Also write the plans as a JointState recording to replay.")
     ] = None,
@@ -145,10 +145,11 @@ def plan(
     from ferlctl.artefacts import provenance, staged_path
     from ferlctl.cli import display
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.planning.optimizer import Planner, Solver
     from ferlctl.planning.pairs import pairs_from_arrays, read_pairs
+    from ferlctl.planning.problem import Solver
     from ferlctl.planning.trajectories import write_trajectories
     from ferlctl.recordings.writers import Session, write_recording
+    from ferlctl.reward.cost import reward_planner
     from ferlctl.reward.terms import read_reward
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
@@ -166,7 +167,7 @@ def plan(
         chosen = read_pairs(pairs_file)
     else:
         chosen = pairs_from_arrays(model, vectors[0][None], vectors[1][None])
-    planner = Planner(read_reward(reward), load_scene(scene).objects if scene else {}, model=model)
+    planner = reward_planner(read_reward(reward), load_scene(scene).objects if scene else {}, model=model)
     with display.progress_bar("planning") as bar:
         bar.start("", 1)
         result = planner.plan(chosen.starts, chosen.goals, solver)

@@ -1,4 +1,4 @@
-"""``ferlctl simulate traces``: a simulated teacher's feature traces, written as a real recording."""
+"""``ferlctl simulate``: the simulated teachers (traces, pushes, demonstrations), each written as a real recording."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ferlctl.cli.evaluate import GtOption
-from ferlctl.cli.options import ForceOption, RobotOption, SceneOption, UrdfOption, claim
+from ferlctl.cli.options import ForceOption, RobotOption, SceneOption, UrdfOption, claim, seed_option
 from ferlctl.vocabulary import Format, Moves, Order
 
 
@@ -22,7 +22,7 @@ def simulate_traces(
         int | None, typer.Option("-n", metavar="N", help="Number of traces (default 20; with --starts, all of them).")
     ] = None,
     fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of starts, noise and violations.")] = 0,
+    seed: Annotated[int, seed_option("Seed of starts, noise and violations.")] = 0,
     robot: RobotOption = None,
     urdf: UrdfOption = None,
     order: Annotated[
@@ -84,3 +84,80 @@ def simulate_traces(
             f"{axis} {min(p[i] for p in where):.2f}..{max(p[i] for p in where):.2f}" for i, axis in enumerate("xyz")
         )
         display.out.print(f"{name}: {len(set(where))} position(s) across the traces ({spans}), in the annotations")
+
+
+def simulate_corrections(
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder of correction recordings.")],
+    task: Annotated[
+        int, typer.Option(metavar="1|2|3", help="The paper's task: 1 laptop, 2 table, 3 proxemics unknown.")
+    ],
+    scene: SceneOption = None,
+    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of pushes (one recording each).")] = 3,
+    seed: Annotated[int, seed_option("Seed of the pairs and the pushes.")] = 0,
+    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
+    force: ForceOption = False,
+) -> None:
+    """A simulated person pushes the robot toward the true reward; writes recordings and both rewards."""
+    from ferlctl.artefacts import provenance, staged_path, write_json
+    from ferlctl.cli import display
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import Scene, load_scene
+
+    claim(output, "ferlctl.corrections", [scene], force=force)
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.reward.tasks import initial_reward, true_reward
+    from ferlctl.reward.terms import write_reward
+    from ferlctl.simulate.corrections import simulate_corrections as run
+    from ferlctl.tasks import TASKS
+
+    set_threads(1)
+    loaded = load_scene(scene) if scene else Scene({})
+    with staged_path(output) as target:
+        pushes = run(target, RobotModel.load(None, None), loaded, task, count, seed=seed, fmt=fmt)
+        write_reward(target / "initial.json", initial_reward(TASKS[task]))
+        write_reward(target / "truth.json", true_reward(TASKS[task]))
+        manifest = {
+            "schema": "ferlctl.corrections",
+            "recordings": sorted(p.name for p in target.iterdir() if p.name.startswith("correction-")),
+            "provenance": provenance(
+                "simulate corrections", [p for p in (scene,) if p], {"task": task, "n": count, "seed": seed}
+            ),
+        }
+        write_json(target / "corrections.json", manifest)
+    display.out.print(
+        f"{output}: {len(pushes)} correction recording(s) of task {task}; the robot's reward initial.json, "
+        "the person's truth.json"
+    )
+
+
+def simulate_demos(
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="PATH", help="Recording to write.")],
+    task: Annotated[int, typer.Option(metavar="1|2|3", help="The paper's task whose true reward is demonstrated.")],
+    scene: SceneOption = None,
+    count: Annotated[int, typer.Option("-n", metavar="N", help="Number of demonstrations.")] = 10,
+    seed: Annotated[int, seed_option("Seed of pairs and noise.")] = 0,
+    fmt: Annotated[Format, typer.Option("--format", help="Container to write.")] = Format.mcap,
+    force: ForceOption = False,
+) -> None:
+    """Near-optimal demonstrations under a task's true reward (the planner with restarts and noise)."""
+    from ferlctl.artefacts import staged_path
+    from ferlctl.cli import display
+    from ferlctl.runtime import set_threads
+    from ferlctl.scene import Scene, load_scene
+
+    claim(output, "ferlctl.recording", [scene], force=force)
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.simulate.demos import simulate_demos as run
+
+    set_threads(1)
+    with staged_path(output) as target:
+        made = run(
+            target,
+            RobotModel.load(None, None),
+            load_scene(scene) if scene else Scene({}),
+            task,
+            count,
+            seed=seed,
+            fmt=fmt,
+        )
+    display.out.print(f"{output}: {len(made.demos)} demonstrations of task {task}; ingest with --kind demos")

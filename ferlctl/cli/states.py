@@ -97,10 +97,11 @@ def kinematics_check(
 
     from ferlctl.cli import display
     from ferlctl.errors import KinematicsError
-    from ferlctl.kinematics.check import check_against, load_recorded_frames
+    from ferlctl.kinematics.check import check_against, check_tolerance, load_recorded_frames
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.runtime import set_threads
 
+    check_tolerance(tolerance)
     set_threads(1)
     model = RobotModel.load(robot, urdf, base=base, ee=ee)
     for note in model.notes:

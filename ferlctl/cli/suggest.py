@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ferlctl.cli.options import ForceOption, claim, parameters
+from ferlctl.cli.options import ForceOption, claim, parameters, seed_option
 from ferlctl.features.options import StartScore, SuggestOptions
 
 _SUGGEST = SuggestOptions()
@@ -39,7 +39,7 @@ def suggest_starts(
     pool: Annotated[
         float, typer.Option(metavar="FRACTION", help="Spread the picks over this top fraction of the candidates.")
     ] = _SUGGEST.pool,
-    seed: Annotated[int, typer.Option(metavar="SEED", help="Seed of the random score.")] = _SUGGEST.seed,
+    seed: Annotated[int, seed_option("Seed of the random score.")] = _SUGGEST.seed,
     away_from_traces: Annotated[
         bool,
         typer.Option(
@@ -61,14 +61,18 @@ def suggest_starts(
     options = SuggestOptions(k=k, score=score, pool=pool, seed=seed, away_from_traces=away_from_traces)
     page = figure if figure is not None else output.with_suffix(".html")
     claim(output, "ferlctl.suggest-starts", [*feature_dirs, candidates], force=force)
+    from ferlctl.evaluate.pages.output import write_page
+    from ferlctl.evaluate.starts_page import FIGURE_KIND, starts_page
     from ferlctl.features.suggest import suggest_starts as run_suggest
     from ferlctl.features.suggest import write_suggestion
 
-    claim(page, "ferlctl.starts-figure", [*feature_dirs, candidates, output], force=force)
+    claim(page, FIGURE_KIND, [*feature_dirs, candidates, output], force=force)
     set_threads(1)
     with display.progress_bar("suggesting") as bar:
         suggestion = run_suggest(feature_dirs, candidates, options, recorded, bar)
-    write_suggestion(output, page, suggestion)
+    drawn = starts_page(suggestion)  # drawn before anything is written
+    write_suggestion(output, suggestion)
+    write_page(page, drawn)
     table = suggestion.table
     display.table(
         f"{output}: {table.num_rows} starts by {score} among {suggestion.metadata['starts']['candidates']['states']} "

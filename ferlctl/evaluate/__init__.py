@@ -8,11 +8,11 @@ __all__ = ["Report", "evaluate", "make_testset", "score_feature", "testset_state
 __getattr__ = lazy(
     __name__,
     {
-        "Report": "scoring",
-        "evaluate": "scoring",
+        "Report": "report",
+        "evaluate": "report",
         "make_testset": "testset",
         "score_feature": "metrics",
         "testset_states": "testset",
-        "write_report": "scoring",
+        "write_report": "report",
     },
 )

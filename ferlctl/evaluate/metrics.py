@@ -90,8 +90,3 @@ def best_constant(mse_zero: float, mse_mean: float) -> tuple[str, float]:
 def loses_to_constant(metrics: dict[str, Any]) -> bool:
     """Whether a feature's MSE on a subset (one of :func:`score_feature`'s entries) is above the better constant's."""
     return bool(metrics["mse"] > best_constant(metrics["mse_zero"], metrics["mse_mean"])[1])
-
-
-def mean_se(summary: dict[str, float]) -> str:
-    """An :func:`aggregate` as "0.0048 ± 0.0027"."""
-    return f"{summary['mean']:.4f} ± {summary['sem']:.4f}"

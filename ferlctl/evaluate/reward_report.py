@@ -13,8 +13,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ferlctl.evaluate.metrics import mean_se
-from ferlctl.evaluate.report import LEARNED, MapScene, _code, _hash, _img, _parameters, _png, _table, page_shell
+from ferlctl.evaluate.maps import MapScene
+from ferlctl.evaluate.pages import shell
+from ferlctl.evaluate.pages.figures import LEARNED, img, png, pyplot
+from ferlctl.evaluate.pages.markup import code, input_rows, stage_facts, table
+from ferlctl.evaluate.pages.numbers import mean_se, number
 from ferlctl.evaluate.rewards import FERL, MEIRL
 
 if TYPE_CHECKING:
@@ -46,8 +49,7 @@ def median_rewards(study: RewardStudy) -> dict[str, Scored]:
 
 def mse_figure(study: RewardStudy) -> str:
     """Reward MSE against the number of traces (FERL) or demonstrations (ME-IRL): mean ± SE, seeds as dots."""
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     figure, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     order = _methods(study)
     for method in order:
@@ -66,7 +68,7 @@ def mse_figure(study: RewardStudy) -> str:
     ax.set_ylabel("reward MSE to ground truth")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=9)
-    return _png(figure)
+    return png(figure)
 
 
 def _title(method: str, scored: Scored) -> str:
@@ -77,13 +79,12 @@ def _title(method: str, scored: Scored) -> str:
         + ([f"N = {d.amount}"] if d.amount is not None else [])
         + ([f"seed {d.seed}"] if d.seed is not None else [])
     )
-    return f"{', '.join(facts)} (MSE {scored.mse:.3f})"
+    return f"{', '.join(facts)} (MSE {number(scored.mse)})"
 
 
 def maps_figure(scene: MapScene, study: RewardStudy, medians: dict[str, Scored]) -> str:
     """Ground truth and each method's median reward, min-max normalised cost averaged per cell."""
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     panels = [("ground truth", study.truth)] + [(_title(method, s), s.costs) for method, s in medians.items()]
     figure, axes = plt.subplots(1, len(panels), figsize=(4.3 * len(panels) + 1.2, 4.8), constrained_layout=True)
     axes = np.atleast_1d(axes)
@@ -93,13 +94,12 @@ def maps_figure(scene: MapScene, study: RewardStudy, medians: dict[str, Scored])
         ax.set_xlabel(scene.plane.labels[0])
         ax.set_ylabel(scene.plane.labels[1])
     figure.colorbar(image, ax=axes, shrink=0.9, label="cost, min-max normalised; mean per cell (grey: no test state)")
-    return _png(figure)
+    return png(figure)
 
 
 def behaviour_figure(study: RewardStudy) -> str:
     """Mean regret of the induced plans per method (± SE over rewards), each reward as a dot."""
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     order = [m for m in _methods(study) if study.document["methods"][m]["behaviour"]]
     figure, ax = plt.subplots(figsize=(5.2, 4.0), constrained_layout=True)
     for i, method in enumerate(order):
@@ -120,7 +120,7 @@ def behaviour_figure(study: RewardStudy) -> str:
     ax.set_xticks(range(len(order)), order)
     ax.set_ylabel("regret (0 = best plan known, 1 = straight line)")
     ax.set_ylim(bottom=0)
-    return _png(figure)
+    return png(figure)
 
 
 def _verdicts(document: dict[str, Any]) -> str:
@@ -137,27 +137,28 @@ def _verdicts(document: dict[str, Any]) -> str:
             else f'<span class="bad">not every N: it is not at N = {", ".join(map(str, h4["fails_at"]))}</span>.'
         ),
         f"<b>H5, sensitivity to the input:</b> at N = {h5['amount']} the standard error over seeds is "
-        f"{h5['ferl_sem']:.4f} for FERL and {h5['meirl_sem']:.4f} for ME-IRL: "
+        f"{number(h5['ferl_sem'])} for FERL and {number(h5['meirl_sem'])} for ME-IRL: "
         + ('<span class="good">holds</span>.' if h5["holds"] else '<span class="bad">does not hold</span>.'),
     ]
     if "H4_behaviour" in found:
         b = found["H4_behaviour"]
         items.append(
-            f"<b>H4, behaviour:</b> mean regret {b['ferl_regret']:.3f} (FERL) vs {b['meirl_regret']:.3f} (ME-IRL): "
+            f"<b>H4, behaviour:</b> mean regret {number(b['ferl_regret'])} (FERL) vs "
+            f"{number(b['meirl_regret'])} (ME-IRL): "
             + ('<span class="good">holds</span>.' if b["holds"] else '<span class="bad">does not hold</span>.')
         )
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>"
 
 
-def _summary_table(document: dict[str, Any]) -> str:
+def _summarytable(document: dict[str, Any]) -> str:
     rows = []
     for method, entry in document["methods"].items():
         for amount, mse in entry["mse"].items():
             rows.append([html.escape(method), html.escape(amount), str(mse["n"]), mean_se(mse)])
-    return _table(["method", "N", "rewards (seeds)", "reward MSE"], rows, "numbers")
+    return table(["method", "N", "rewards (seeds)", "reward MSE"], rows, "numbers")
 
 
-def _behaviour_table(document: dict[str, Any]) -> str:
+def _behaviourtable(document: dict[str, Any]) -> str:
     rows = []
     for method, entry in document["methods"].items():
         if entry["behaviour"]:
@@ -166,46 +167,37 @@ def _behaviour_table(document: dict[str, Any]) -> str:
             rows.append([html.escape(method), amounts, str(b["regret"]["n"]), mean_se(b["regret"])])
     own = document["ground_truth_behaviour"]
     if own and own["regret_mean"] is not None:
-        rows.append(["ground truth (its own plans)", "-", "1", f"{own['regret_mean']:.4f}"])
-    return _table(["method", "N", "rewards", "mean regret"], rows, "numbers")
+        rows.append(["ground truth (its own plans)", "-", "1", number(own["regret_mean"])])
+    return table(["method", "N", "rewards", "mean regret"], rows, "numbers")
 
 
-def _rewards_table(document: dict[str, Any]) -> str:
+def _rewardstable(document: dict[str, Any]) -> str:
     rows = []
     for r in document["rewards"]:
         b = r["behaviour"]
         rows.append(
             [
-                _code(r["path"]),
+                code(r["path"]),
                 html.escape(r["method"]),
                 str(r["amount"]) if r["amount"] is not None else "-",
                 str(r["seed"]) if r["seed"] is not None else "-",
-                f"{r['reward_mse']:.4f}",
-                f"{b['regret_mean']:.3f}" if b and b["regret_mean"] is not None else "-",
+                number(r["reward_mse"]),
+                number(b["regret_mean"]) if b and b["regret_mean"] is not None else "-",
                 f"{b['pairs_counted']}/{b['pairs']}" if b else "-",
                 f"{b['table_held']}/{b['pairs']}" if b else "-",
             ]
         )
     head = ["reward", "method", "N", "seed", "reward MSE", "mean regret", "pairs counted", "table held"]
-    return _table(head, rows, "numbers")
+    return table(head, rows, "numbers")
 
 
 def _provenance(document: dict[str, Any]) -> str:
     prov = document["provenance"]
-    facts = [
-        ["stage", html.escape(prov["stage"])],
-        ["ferlctl version", html.escape(prov["ferlctl_version"])],
-        ["parameters", _parameters(prov["parameters"])],
-    ]
-    inputs = [[_code(i["path"]), _hash(i["sha256"])] for i in prov["inputs"]]
-    return _table(None, facts, "facts") + _table(["input", "sha256"], inputs, "facts")
+    return table(None, stage_facts(prov), "facts") + table(["input", "sha256"], input_rows(prov), "facts")
 
 
 def build_reward_page(study: RewardStudy, testset: States, plane_of: str) -> str:
     """Draw the figures and render the page."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     document = study.document
     medians = median_rewards(study)
     figures = {
@@ -216,11 +208,11 @@ def build_reward_page(study: RewardStudy, testset: States, plane_of: str) -> str
         figures["behaviour"] = behaviour_figure(study)
     behaviour = (
         f"""<h2>Behaviour: plans under each reward, scored by the ground truth</h2>
-<figure id="behaviour">{_img(figures["behaviour"], "regret of the induced plans per method")}
+<figure id="behaviour">{img(figures["behaviour"], "regret of the induced plans per method")}
 <figcaption>Mean regret over the pairs per reward (dots) and per method (bars, ± SE). The paper's ratio of rewards
 to the ground truth's flips sign when costs are negative (the table feature is the EE height), so regret measures
 the plan against the straight line and the best plan known for the pair instead.</figcaption></figure>
-{_behaviour_table(document)}"""
+{_behaviourtable(document)}"""
         if "behaviour" in figures
         else ""
     )
@@ -228,19 +220,19 @@ the plan against the straight line and the best plan known for the pair instead.
 <h2>The paper's hypotheses on these numbers</h2>
 {_verdicts(document)}
 <h2>Reward accuracy against the amount of data</h2>
-<figure id="mse">{_img(figures["mse"], "reward MSE against the number of traces or demonstrations")}
+<figure id="mse">{img(figures["mse"], "reward MSE against the number of traces or demonstrations")}
 <figcaption>{html.escape(document["reward_mse"])}; mean and standard error over seeds, each seed a dot.
 </figcaption></figure>
-{_summary_table(document)}
+{_summarytable(document)}
 <h2>Reward maps (the paper's visual comparison)</h2>
-<figure id="maps">{_img(figures["maps"], "ground truth and median rewards on a 2-D projection")}
+<figure id="maps">{img(figures["maps"], "ground truth and median rewards on a 2-D projection")}
 <figcaption>Per method, the reward with the median MSE among those with the most data; projection of the
 <code>{html.escape(plane_of)}</code> feature's figure. Low (blue) is cheap, high (yellow) costly.</figcaption></figure>
 {behaviour}
 <h2>Every reward</h2>
-{_rewards_table(document)}
+{_rewardstable(document)}
 <h2>Provenance</h2>
 {_provenance(document)}
 <details><summary>report.json</summary><pre>{html.escape(json.dumps(document, indent=1))}</pre></details>
 """
-    return page_shell("ferlctl reward report", body, len(figures))
+    return shell.page("ferlctl reward report", body, figures=len(figures))

@@ -28,10 +28,10 @@ import torch
 
 from ferlctl.errors import EvaluationError
 from ferlctl.evaluate.metrics import aggregate
-from ferlctl.planning.optimizer import Planner, Solver, straight_line
 from ferlctl.planning.pairs import ee_positions
+from ferlctl.planning.problem import Solver, straight_line
 from ferlctl.progress import SILENT
-from ferlctl.reward.terms import build_cost
+from ferlctl.reward.cost import build_cost, reward_planner
 from ferlctl.vocabulary import Behaviours
 
 if TYPE_CHECKING:
@@ -108,7 +108,7 @@ def behaviour_accuracy(
 ) -> dict[str, Behaviour]:
     """Behaviour of each named reward's plans (``solver``) and of the ground truth's own (key ``ground truth``,
     planned with ``reference``)."""
-    judge = Planner(truth, objects, model=model)
+    judge = reward_planner(truth, objects, model=model)
 
     def cost(knots: np.ndarray | torch.Tensor) -> np.ndarray:
         with torch.no_grad():
@@ -117,7 +117,7 @@ def behaviour_accuracy(
 
     plans = {"ground truth": judge.plan(pairs.starts, pairs.goals, reference or REFERENCE)}
     for name, reward in rewards.items():
-        plans[name] = Planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver)
+        plans[name] = reward_planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver)
     costs = {name: cost(plan.knots) for name, plan in plans.items()}
     best = np.min(np.stack(list(costs.values())), 0)
     line = straight_line(torch.as_tensor(pairs.starts), torch.as_tensor(pairs.goals), judge.problem.knots)
@@ -132,7 +132,7 @@ def behaviour_accuracy(
 def demo_distance(reward: Reward, demos: Demos, *, model: RobotModel, solver: Solver | None = None) -> float:
     """The authors' metric: mean over demonstrations of the mean EE distance (m) per waypoint between the
     trajectory a reward induces for the demonstration's start and goal and the demonstration."""
-    plan = Planner(reward, demos.objects, model=model).plan(demos.starts, demos.goals, solver)
+    plan = reward_planner(reward, demos.objects, model=model).plan(demos.starts, demos.goals, solver)
     if plan.waypoints.shape != demos.waypoints.shape:
         msg = f"demonstrations have {demos.waypoints.shape[1]} waypoints, plans {plan.waypoints.shape[1]}"
         raise EvaluationError(msg)

@@ -1,7 +1,5 @@
-"""The evaluate stage: learned features x ground truth x test set -> every number, grouped by trace count.
-
-:func:`evaluate` makes the whole report (report.json's document and the HTML page); :func:`write_report`
-puts it in a REPORT_DIR atomically.
+"""The evaluate stage's numbers: learned features x ground truth x test set -> report.json's document, every
+score grouped by trace count (:func:`score`); the page is drawn from them in :mod:`ferlctl.evaluate.report`.
 """
 
 from __future__ import annotations
@@ -13,17 +11,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from ferlctl.artefacts import atomic_directory, provenance
+from ferlctl.artefacts import provenance
 from ferlctl.errors import EvaluationError
-from ferlctl.evaluate.metrics import aggregate, best_constant, loses_to_constant, mean_se, score_feature
+from ferlctl.evaluate.metrics import aggregate, best_constant, loses_to_constant, score_feature
 from ferlctl.features.store import LoadedFeature, load_features
 from ferlctl.groundtruth import evaluate_gt, resolve
 from ferlctl.kinematics.states import States, read_states
-from ferlctl.progress import SILENT
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ferlctl.kinematics.layout import StateLayout
-    from ferlctl.progress import Progress
+
 
 REPORT_SCHEMA = "ferlctl.report"
 #: The per-feature numbers aggregated by trace count (metrics.score_feature computes them).
@@ -58,6 +57,11 @@ class FeatureResult:
         """Number of training traces (the report's grouping key)."""
         return len(self.feature.document["traces"]["ids"])
 
+    @property
+    def seed(self) -> int:
+        """The member's training seed."""
+        return int(self.feature.document["training"]["seed"])
+
 
 @dataclass(frozen=True)
 class Projection:
@@ -84,6 +88,11 @@ def by_traces(results: list[FeatureResult]) -> dict[int, list[FeatureResult]]:
     for result in sorted(results, key=lambda r: r.traces):
         groups.setdefault(result.traces, []).append(result)
     return groups
+
+
+def median_member(members: list[FeatureResult]) -> FeatureResult:
+    """The representative member of a group: median MSE on all test states (the lower median for even counts)."""
+    return sorted(members, key=lambda r: r.scores["all"]["mse"])[(len(members) - 1) // 2]
 
 
 def evaluate_features(
@@ -167,8 +176,18 @@ def contradiction_notes(document: dict[str, Any]) -> list[str]:
     return notes
 
 
-def constant_warnings(document: dict[str, Any]) -> list[str]:
-    """One plain sentence per trace count where the learned feature, or some members, lose to a constant predictor."""
+def fixed(value: float) -> str:
+    """A score as the terminal prints it: four decimals."""
+    return f"{value:.4f}"
+
+
+def constant_warnings(document: dict[str, Any], number: Callable[[float], str] = fixed) -> list[str]:
+    """One plain sentence per trace count where the learned feature, or some members, lose to a constant predictor;
+    numbers spelled by ``number`` (the terminal's four decimals, or a page's significant digits)."""
+
+    def mean_se(summary: dict[str, float]) -> str:
+        return f"{number(summary['mean'])} ± {number(summary['sem'])}"
+
     sentences = []
     for n, group in document["groups"].items():
         g = group["all"]
@@ -177,13 +196,13 @@ def constant_warnings(document: dict[str, Any]) -> list[str]:
         losers = sum(loses_to_constant(f["metrics"]["all"]) for f in members)
         worse = f"{losers} of {len(members)} members {'is' if losers == 1 else 'are'} worse"
         worst = max(members, key=lambda f: f["metrics"]["all"]["mse"])
-        worst_text = f"worst: seed {worst['seed']}, MSE {worst['metrics']['all']['mse']:.4f}"
+        worst_text = f"worst: seed {worst['seed']}, MSE {number(worst['metrics']['all']['mse'])}"
         if g["mse"]["mean"] > bar:
             sentences.append(
                 f"{n} traces: the learned feature is worse than a constant. Mean MSE {mean_se(g['mse'])} against "
-                f"{bar:.4f} for {name}; {worse} ({worst_text})."
+                f"{number(bar)} for {name}; {worse} ({worst_text})."
                 + (
-                    f" Its MSE_norm ({g['mse_norm']['mean']:.4f}) is below 1 only because untrained networks are "
+                    f" Its MSE_norm ({number(g['mse_norm']['mean'])}) is below 1 only because untrained networks are "
                     "worse still."
                     if g["mse_norm"]["mean"] < 1
                     else ""
@@ -191,62 +210,30 @@ def constant_warnings(document: dict[str, Any]) -> list[str]:
             )
         elif losers:
             sentences.append(
-                f"{n} traces: the mean MSE {g['mse']['mean']:.4f} beats {name} ({bar:.4f}), but {worse} ({worst_text})."
+                f"{n} traces: the mean MSE {number(g['mse']['mean'])} beats {name} ({number(bar)}), but {worse} "
+                f"({worst_text})."
             )
     return sentences
 
 
-def training_traces(feature: LoadedFeature) -> list[np.ndarray] | None:
-    """EE positions of the feature's training traces, from the states file it was trained on (if still there)."""
-    from ferlctl.artefacts import sha256_path
-    from ferlctl.errors import FerlError
-
-    inputs = feature.document.get("provenance", {}).get("inputs", [])
-    if not inputs:
-        return None
-    source = Path(inputs[0]["path"])
-    if not source.is_file() or sha256_path(source) != inputs[0]["sha256"]:
-        return None
-    try:
-        states = read_states(source)
-    except FerlError:
-        return None
-    ee = states.layout.ee_frame
-    xyz = states.select([f"{ee}.{a}" for a in "xyz"])
-    lines = []
-    for t in feature.document["traces"]["ids"]:
-        rows = np.flatnonzero(states.trace == t)
-        lines.append(xyz[rows[np.argsort(states.step[rows])]])
-    return lines
-
-
 @dataclass
-class Report:
-    """An evaluation: report.json's document and the HTML page."""
+class Scored:
+    """An evaluation's numbers: report.json's document, every result, the ground truth and the test set."""
 
     document: dict[str, Any]
-    html: str
+    results: list[FeatureResult]
+    truth: np.ndarray
+    testset: States
 
 
-def evaluate(
-    feature_paths: list[Path],
-    gt: str,
-    testset_path: Path,
-    *,
-    clip: bool,
-    parameters: dict[str, Any],
-    progress: Progress = SILENT,
-) -> Report:
-    """Score FEATURE_DIRs and ensembles against a ground truth on a test set, with the paper's figures."""
-    from ferlctl.evaluate.report import build_page
-
+def score(feature_paths: list[Path], gt: str, testset_path: Path, *, clip: bool, parameters: dict[str, Any]) -> Scored:
+    """Score FEATURE_DIRs and ensembles against a ground truth on a test set: report.json's document."""
     resolve(gt)
     tests = read_states(testset_path, "test set")
     if not len(tests.x):
         msg = f"{testset_path}: the test set holds no states"
         raise EvaluationError(msg)
     features = load_features(feature_paths, clip=clip)
-    progress.start("evaluating", 1)
     results, truth, groups = evaluate_features(features, gt, tests, clip=clip)
     z = tests.column(f"{tests.layout.ee_frame}.z")
     document = {
@@ -259,15 +246,4 @@ def evaluate(
         "groups": groups,
         "provenance": provenance("evaluate", [testset_path, *feature_paths], parameters),
     }
-    page = build_page(results, truth, tests, document)
-    progress.advance(1)
-    return Report(document, page)
-
-
-def write_report(output: Path, report: Report) -> None:
-    """REPORT_DIR/{report.json, report.html}, atomically."""
-    import json
-
-    with atomic_directory(output) as tmp:
-        (tmp / "report.json").write_text(json.dumps(report.document, indent=2, sort_keys=True) + "\n")
-        (tmp / "report.html").write_text(report.html)
+    return Scored(document, results, truth, tests)

@@ -26,7 +26,7 @@ import torch
 
 from ferlctl.errors import FeatureError
 from ferlctl.features.network import forward_raw
-from ferlctl.features.trainer import MemberData, train_ensemble
+from ferlctl.features.trainer import MemberData, TrainedMember, train_ensemble
 from ferlctl.features.tuples import TraceSpec, learning_tuples
 from ferlctl.progress import SILENT
 from ferlctl.seeding import Stream, check_seeds, rng
@@ -101,22 +101,26 @@ def fold_split(traces: list[int], folds: int, seed: int) -> list[list[int]]:
     return [sorted(traces[i] for i in order[f::folds]) for f in range(folds)]
 
 
-def check_traces(
-    x: np.ndarray,
-    specs_by_seed: dict[int, dict[int, TraceSpec]],
-    order: Order,
-    options: LearnOptions,
-    progress: Progress = SILENT,
-) -> dict[int, TraceChecks]:
-    """Check every member's traces (``specs_by_seed``: seed -> trace id -> spec) with k-fold networks.
+@dataclass(frozen=True)
+class CheckPlan:
+    """The fold networks of a check: one member per fold (seed, held-out traces, trained-on traces)."""
 
-    Nothing is checked when ``options.contradicting`` is off, nor for members with fewer than three traces
-    or with every end rated.
+    folds: list[tuple[int, list[int], list[int]]]
+    members: list[MemberData]
+
+
+def plan_checks(
+    specs_by_seed: dict[int, dict[int, TraceSpec]], order: Order, options: LearnOptions, source: int = 0
+) -> CheckPlan:
+    """The fold networks that check every member's traces (``specs_by_seed``: seed -> trace id -> spec).
+
+    None when ``options.contradicting`` is off, nor for members with fewer than three traces or with
+    every end rated. The members train ``options.check_epochs`` on state matrix ``source``.
     """
-    if options.contradicting is Contradicting.off:
-        return {}
-    plans: list[tuple[int, list[int], list[int]]] = []  # (seed, held out, trained on), one per fold network
+    folds: list[tuple[int, list[int], list[int]]] = []
     members: list[MemberData] = []
+    if options.contradicting is Contradicting.off:
+        return CheckPlan(folds, members)
     for seed, specs in specs_by_seed.items():
         ids = list(specs)
         rated = all(s.start_label is not None and s.end_label is not None for s in specs.values())
@@ -127,17 +131,42 @@ def check_traces(
             train = [t for t in ids if t not in held]
             train_specs = [specs[t] for t in train]
             tuples = learning_tuples(train_specs, order, options)
-            members.append(MemberData(network_seed, tuples, np.concatenate([s.rows for s in train_specs])))
-            plans.append((seed, held, train))
-    if not members:
+            rows = np.concatenate([s.rows for s in train_specs])
+            members.append(MemberData(network_seed, tuples, rows, source, options.check_epochs))
+            folds.append((seed, held, train))
+    return CheckPlan(folds, members)
+
+
+def check_traces(
+    x: np.ndarray,
+    specs_by_seed: dict[int, dict[int, TraceSpec]],
+    order: Order,
+    options: LearnOptions,
+    progress: Progress = SILENT,
+) -> dict[int, TraceChecks]:
+    """Check every member's traces with k-fold networks: :func:`plan_checks`, trained here, :func:`read_checks`."""
+    plan = plan_checks(specs_by_seed, order, options)
+    if not plan.members:
         return {}
     config = replace(options.config, epochs=options.check_epochs)
-    progress.start(f"checking traces x{len(members)}", config.epochs)
-    trained = train_ensemble(x, members, config, progress)
+    progress.start(f"checking traces x{len(plan.members)}", config.epochs)
+    trained = train_ensemble(x, plan.members, config, progress)
+    return read_checks(x, plan, trained, specs_by_seed, order, options)
+
+
+def read_checks(
+    x: np.ndarray,
+    plan: CheckPlan,
+    trained: list[TrainedMember],
+    specs_by_seed: dict[int, dict[int, TraceSpec]],
+    order: Order,
+    options: LearnOptions,
+) -> dict[int, TraceChecks]:
+    """What the trained fold networks of ``plan`` say about the traces they did not see."""
     states = torch.as_tensor(x, dtype=torch.float32)
     sign = 1.0 if order is Order.increasing else -1.0
-    found: dict[int, list[TraceCheck]] = {seed: [] for seed, _, _ in plans}
-    for (seed, held, train), network in zip(plans, trained, strict=True):
+    found: dict[int, list[TraceCheck]] = {seed: [] for seed, _, _ in plan.folds}
+    for (seed, held, train), network in zip(plan.folds, trained, strict=True):
         with torch.no_grad():
             raw = forward_raw(network.params, states).double()
         scale = network.maximum - network.minimum
@@ -162,7 +191,7 @@ def check_traces(
         seed: TraceChecks(
             options.contradicting,
             min(options.check_folds, len(specs_by_seed[seed])),
-            config.epochs,
+            options.check_epochs,
             sorted(checks, key=lambda c: c.trace),
         )
         for seed, checks in found.items()

@@ -13,14 +13,14 @@ import torch
 
 from ferlctl.artefacts import read_json
 from ferlctl.errors import FeatureError, UsageError
-from ferlctl.features.contradictions import TraceChecks, check_traces, resolve
+from ferlctl.features.contradictions import CheckPlan, TraceChecks, plan_checks, read_checks, resolve
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.options import LearnOptions, SubspaceOrigin, TrainConfig
 from ferlctl.features.trainer import MemberData, TrainedMember, ferl_loss, train_ensemble
 from ferlctl.features.tuples import TraceSpec, TupleSet, learning_tuples
 from ferlctl.progress import SILENT
 from ferlctl.seeding import Stream, baseline_seeds, rng
-from ferlctl.vocabulary import Order
+from ferlctl.vocabulary import Contradicting, Order
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 SUBSPACE_SCHEMA = "ferlctl.subspace"
+#: Seeds from which selection's candidates and the trace check train as runs of their own: with 10 seeds the
+#: fused runs were 11% slower (arithmetic-bound, members idle in others' steps), with one 10% faster.
+FUSE_BELOW = 4
 
 
 def subspace_from_file(path: Path) -> SubspaceOrigin:
@@ -176,7 +179,6 @@ def select_subspaces(
     which halves the variance of the choice (right subspace in 37 of 40 runs on the shared data,
     against 28 of 40 with one split)."""
     candidates = data.layout.expand(options.candidates, data.layout.moving(data.x))  # one per object that moves
-    progress.start("selecting subspace", len(candidates))
     splits = {}
     for seed, traces in traces_by_seed.items():
         if len(traces) < 2:
@@ -189,21 +191,33 @@ def select_subspaces(
         half = len(traces) // 2
         splits[seed] = (sorted(shuffled[:half]), sorted(shuffled[half:]))
     folds = [splits] if options.selection_folds == 1 else [splits, {s: (b, a) for s, (a, b) in splits.items()}]
-    scores: dict[int, dict[str, float]] = {seed: {} for seed in traces_by_seed}
+    runs = [(seed, train, test) for fold in folds for seed, (train, test) in fold.items()]
+    train_sets = [_tuples(data, train, options) for _seed, train, _test in runs]
+    test_sets = [_tuples(data, test, options) for _seed, _train, test in runs]
+    train_rows = [np.concatenate([data.rows[t] for t in train]) for _seed, train, _test in runs]
+    test_rows = [np.concatenate([data.rows[t] for t in test]) for _seed, _train, test in runs]
+    inputs = [data.columns(list(candidate))[1] for candidate in candidates]
+    # every candidate x run is one member of a single stacked training (they are independent)
+    members = [
+        MemberData(seed, train_sets[r], train_rows[r], source=c)
+        for c in range(len(candidates))
+        for r, (seed, _train, _test) in enumerate(runs)
+    ]
     config = TrainConfig(**{**options.config.__dict__, "epochs": options.selection_epochs})
-    for candidate in candidates:
-        name = "+".join(candidate)
-        _, x = data.columns(list(candidate))
-        runs = [(seed, train, test) for fold in folds for seed, (train, test) in fold.items()]  # one ensemble
-        members = [
-            MemberData(seed, _tuples(data, train, options), np.concatenate([data.rows[t] for t in train]))
-            for seed, train, _test in runs
-        ]
-        for member, (seed, _train, test) in zip(train_ensemble(x, members, config), runs, strict=True):
-            rows = np.concatenate([data.rows[t] for t in test])
-            loss = ferl_loss(x, member.params, _tuples(data, test, options), rows)
-            scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
-        progress.advance(1)
+    # one stacked run while steps are launch-bound (few seeds); with many, a run per candidate wastes less
+    batches = (
+        [members]
+        if len(traces_by_seed) < FUSE_BELOW
+        else [[m for m in members if m.source == c] for c in range(len(candidates))]
+    )
+    progress.start(f"selecting subspace ({len(candidates)} candidates x{len(runs)})", config.epochs * len(batches))
+    trained = [network for batch in batches for network in train_ensemble(inputs, batch, config, progress)]
+    scores: dict[int, dict[str, float]] = {seed: {} for seed in traces_by_seed}
+    for i, (member, network) in enumerate(zip(members, trained, strict=True)):
+        r = i % len(runs)
+        seed, name = runs[r][0], "+".join(candidates[member.source])
+        loss = ferl_loss(inputs[member.source], network.params, test_sets[r], test_rows[r])
+        scores[seed][name] = scores[seed].get(name, 0.0) + loss / len(folds)
     return [
         Selection(seed, train, test, scores[seed], min(scores[seed], key=scores[seed].__getitem__), len(folds))
         for seed, (train, test) in splits.items()
@@ -243,33 +257,90 @@ def learn_features(
         groups_by_seed = {seed: list(options.subspace) for seed in options.seeds}
     if options.bootstrap:  # after selection, which splits distinct traces
         traces_by_seed = {seed: resample_traces(traces, seed) for seed, traces in traces_by_seed.items()}
+    subspaces = sorted({tuple(g) for g in groups_by_seed.values()})
+    seeds_of = {groups: [s for s in options.seeds if tuple(groups_by_seed[s]) == groups] for groups in subspaces}
+    inputs = [data.columns(list(groups)) for groups in subspaces]
+    given = {s: dict(zip(traces_by_seed[s], data.specs(traces_by_seed[s]), strict=True)) for s in options.seeds}
+    plans = [
+        plan_checks({s: given[s] for s in seeds_of[groups]}, data.order, options, source)
+        for source, groups in enumerate(subspaces)
+    ]
+    checks: dict[int, TraceChecks] = {}
+    check_members = [m for plan in plans for m in plan.members]
+    xs = [x for _, x in inputs]
+    fused = options.contradicting is Contradicting.warn and len(options.seeds) < FUSE_BELOW
+    if fused:  # the check changes nothing: its networks train beside the features
+        finals = _final_members(data, subspaces, seeds_of, given, options)
+        progress.start(f"training x{len(finals)}, checking traces x{len(check_members)}", options.config.epochs)
+        trained = train_ensemble(xs, check_members + finals, options.config, progress)
+        checks = _read(xs, plans, trained[: len(check_members)], given, data, options)
+        trained = trained[len(check_members) :]
+    elif check_members:
+        progress.start(f"checking traces x{len(check_members)}", options.check_epochs)
+        trained = train_ensemble(xs, check_members, options.config, progress)
+        checks = _read(xs, plans, trained, given, data, options)
+    specs = {s: resolve(given[s], checks.get(s)) for s in options.seeds}
+    if not fused:
+        finals = _final_members(data, subspaces, seeds_of, specs, options)
+        progress.start(f"training x{len(finals)}", options.config.epochs)
+        trained = train_ensemble(xs, finals, options.config, progress)
     learned: list[LearnedFeature] = []
-    for groups in sorted({tuple(g) for g in groups_by_seed.values()}):
-        seeds = [s for s in options.seeds if tuple(groups_by_seed[s]) == groups]
-        columns, x = data.columns(list(groups))
-        given = {s: dict(zip(traces_by_seed[s], data.specs(traces_by_seed[s]), strict=True)) for s in seeds}
-        checks = check_traces(x, given, data.order, options, progress)
-        specs = {s: resolve(given[s], checks.get(s)) for s in seeds}
-        tuple_sets = {s: learning_tuples(list(specs[s].values()), data.order, options) for s in seeds}
-        members = [MemberData(s, tuple_sets[s], np.concatenate([t.rows for t in specs[s].values()])) for s in seeds]
-        progress.start(f"training {'+'.join(groups)} x{len(seeds)}", options.config.epochs)
+    for member, source in zip(trained, finals, strict=True):
+        groups = subspaces[source.source]
+        columns, x = inputs[source.source]
         arch = Architecture(x.shape[1], options.config.layers, options.config.units)
-        trained = train_ensemble(x, members, options.config, progress)
-        learned.extend(
+        learned.append(
             LearnedFeature(
                 member,
                 list(groups),
                 columns,
                 traces_by_seed[member.seed],
-                tuple_sets[member.seed],
+                source.tuples,
                 selections.get(member.seed),
                 untrained_baseline(arch, x[source.rows], member.seed),
                 checks.get(member.seed),
                 specs[member.seed],
             )
-            for member, source in zip(trained, members, strict=True)
         )
     return sorted(learned, key=lambda f: options.seeds.index(f.member.seed))
+
+
+def _final_members(
+    data: StatesData,
+    subspaces: list[tuple[str, ...]],
+    seeds_of: dict[tuple[str, ...], list[int]],
+    specs: dict[int, dict[int, TraceSpec]],
+    options: LearnOptions,
+) -> list[MemberData]:
+    """One member per seed on its subspace's columns (``source``: the subspace's index) and its traces."""
+    return [
+        MemberData(s, learning_tuples(list(specs[s].values()), data.order, options), _rows(specs[s]), source)
+        for source, groups in enumerate(subspaces)
+        for s in seeds_of[groups]
+    ]
+
+
+def _rows(specs: dict[int, TraceSpec]) -> np.ndarray:
+    return np.concatenate([t.rows for t in specs.values()])
+
+
+def _read(
+    xs: list[np.ndarray],
+    plans: list[CheckPlan],
+    trained: list[TrainedMember],
+    given: dict[int, dict[int, TraceSpec]],
+    data: StatesData,
+    options: LearnOptions,
+) -> dict[int, TraceChecks]:
+    """Every subspace's check, read from its fold networks (``trained``: all plans' members in order)."""
+    checks: dict[int, TraceChecks] = {}
+    start = 0
+    for x, plan in zip(xs, plans, strict=True):
+        networks = trained[start : start + len(plan.members)]
+        start += len(plan.members)
+        seeds = {seed for seed, _, _ in plan.folds}
+        checks.update(read_checks(x, plan, networks, {s: given[s] for s in seeds}, data.order, options))
+    return checks
 
 
 BASELINE_NETWORKS = 10

@@ -84,13 +84,18 @@ def read_ratings(path: Path) -> list[Rating]:
         msg = f"{path}: unreadable ratings file ({err})"
         raise ArtefactError(msg) from None
     lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if not line.lstrip().startswith("#")]
-    rows = list(csv.reader(io.StringIO("\n".join(line for _, line in lines))))
-    if not rows or tuple(c.strip() for c in rows[0]) != COLUMNS:
+    reader = csv.reader(io.StringIO("\n".join(line for _, line in lines)))
+    try:  # a quoted cell may span lines: each row is numbered by the file line it ends on
+        rows = [(lines[reader.line_num - 1][0], row) for row in reader]
+    except csv.Error as err:
+        msg = f"{path}:{lines[reader.line_num - 1][0]}: not a valid CSV row ({err})"
+        raise ArtefactError(msg) from None
+    if not rows or tuple(c.strip() for c in rows[0][1]) != COLUMNS:
         msg = f"{path}: a ratings CSV starts with the header {','.join(COLUMNS)}"
         raise ArtefactError(msg)
     ratings: list[Rating] = []
     seen: set[int] = set()
-    for (line, _), row in zip(lines[1:], rows[1:], strict=True):
+    for line, row in rows[1:]:
         if not any(c.strip() for c in row):
             continue
         where = f"{path}:{line}"

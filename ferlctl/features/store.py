@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from ferlctl.artefacts import atomic_directory, read_json
+from ferlctl.artefacts import atomic_directory, check_digest, read_json, sha256_path
 from ferlctl.errors import ArtefactError, FeatureError, UsageError
 from ferlctl.features.network import Architecture, FeatureModule, load_weights, save_weights
 
@@ -87,6 +87,7 @@ def feature_document(
                 "monotonic": feature.tuples.monotonic,
                 "equivalence": feature.tuples.equivalence,
                 "total": len(feature.tuples),
+                **({"sampling": feature.tuples.sampling} if feature.tuples.sampling else {}),
             },
             "labelled": feature.tuples.labelled,
         },
@@ -99,8 +100,10 @@ def feature_document(
 
 
 def _write_member(directory: Path, params: list[torch.Tensor], document: dict[str, Any]) -> None:
+    """One FEATURE_DIR; feature.json records the weights' SHA-256, so a flipped bit is found on load."""
     directory.mkdir(parents=True, exist_ok=True)
     save_weights(str(directory / WEIGHTS_FILE), params)
+    document = {**document, "weights_sha256": sha256_path(directory / WEIGHTS_FILE)}
     (directory / FEATURE_FILE).write_text(json.dumps(document, indent=2, sort_keys=True) + "\n")
 
 
@@ -190,6 +193,7 @@ def load_feature(directory: Path, *, clip: bool = False) -> LoadedFeature:
     except (KeyError, TypeError, ValueError) as err:
         msg = f"{directory}: malformed feature.json ({err})"
         raise ArtefactError(msg) from None
+    check_digest(directory / WEIGHTS_FILE, document.get("weights_sha256"), directory / FEATURE_FILE)
     params = load_weights(str(directory / WEIGHTS_FILE), architecture)
     return LoadedFeature(directory, document, FeatureModule(params, low, high, clip=clip))
 

@@ -18,12 +18,11 @@ is the best score. Several ensembles (e.g. on different ``--subspace``) ask as o
 read different inputs disagree where the traces leave open what the feature depends on, which members that
 differ only in their initialisation do not (table on ``positions``, README).
 Out: the picks as a starts Parquet (which ``simulate_recording`` and a lab's teaching session start
-from) and an HTML figure.
+from), and what their figure page (``ferlctl.evaluate.starts_page``) shows.
 """
 
 from __future__ import annotations
 
-import html
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,10 +32,11 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from ferlctl.artefacts import atomic_path, provenance, read_table, write_table
+from ferlctl.artefacts import provenance, read_table, write_table
 from ferlctl.errors import ArtefactError, FeatureError, UsageError
 from ferlctl.features.options import StartScore, SuggestOptions
 from ferlctl.features.store import load_features
+from ferlctl.features.traces import ensemble_traces
 from ferlctl.kinematics.states import read_states
 from ferlctl.progress import SILENT
 from ferlctl.seeding import rng
@@ -47,8 +47,6 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 STARTS_SCHEMA = "ferlctl.starts"
-#: How the figure page names its kind, for replacing it on a rerun (see ``ferlctl.artefacts.artefact_kind``).
-FIGURE_KIND = "ferlctl.starts-figure"
 EE_COLUMNS = ("ee.x", "ee.y", "ee.z")
 
 
@@ -158,11 +156,6 @@ class Suggestion:
     features: list[LoadedFeature]
     traces: list[np.ndarray] | None = None  # the training traces' EE paths, when already read
 
-    def page(self) -> str:
-        """The figure page (drawn on demand: a study loop needs only the table)."""
-        traces = _traces(self.features) if self.traces is None else self.traces
-        return starts_page(self.points, self.scores, self.picks, self.candidates, traces, self.metadata)
-
 
 def suggest_starts(
     feature_paths: list[Path],
@@ -190,7 +183,7 @@ def suggest_starts(
     points = candidates.select([f"{ee}.{a}" for a in "xyz"])
     values = normalised_values(features, candidates)
     scores = start_scores(values, options.score, options.seed)
-    traces = _traces(features) if options.away_from_traces and options.score is not StartScore.random else None
+    traces = ensemble_traces(features) if options.away_from_traces and options.score is not StartScore.random else None
     taught = np.concatenate(traces) if traces else None  # None: not asked, or the states file is gone
     picks = spread_picks(scores["score"], points, options.k, options.pool, taught)
     progress.advance(1)
@@ -230,124 +223,6 @@ def _summary(values: np.ndarray) -> dict[str, float]:
     return {"min": float(values.min()), "median": float(np.median(values)), "max": float(values.max())}
 
 
-def write_suggestion(output: Path, figure: Path, suggestion: Suggestion) -> None:
-    """The starts Parquet and its figure page, each written atomically."""
-    page = suggestion.page()  # drawn before anything is written
+def write_suggestion(output: Path, suggestion: Suggestion) -> None:
+    """The starts Parquet, written atomically (its figure page: ``ferlctl.evaluate.starts_page``)."""
     write_table(output, suggestion.table, suggestion.metadata)
-    with atomic_path(figure) as tmp:
-        tmp.write_text(page)
-
-
-# --- the figure ----------------------------------------------------------------------------------------
-
-
-def _traces(features: list[LoadedFeature]) -> list[np.ndarray]:
-    """EE paths of every training trace of the ensemble (once each), when the states are still there."""
-    from ferlctl.evaluate.scoring import training_traces
-
-    seen: dict[bytes, np.ndarray] = {}
-    for feature in features:
-        for line in training_traces(feature) or []:
-            seen.setdefault(line.tobytes(), line)
-    return list(seen.values())
-
-
-def starts_figure(
-    points: np.ndarray,
-    scores: np.ndarray,
-    picks: np.ndarray,
-    objects: dict[str, np.ndarray],
-    traces: list[np.ndarray],
-    score_name: str,
-) -> str:
-    """Top (xy) and side (xz) views of the candidates' EE positions coloured by score, the picks numbered by
-    rank, the scene objects and the ensemble's training traces."""
-    import matplotlib as mpl
-
-    mpl.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ferlctl.evaluate.report import CMAP, _png
-
-    figure, axes = plt.subplots(1, 2, figsize=(12.5, 5.4), constrained_layout=True)
-    order = np.argsort(scores, kind="stable")  # high scores drawn last, on top
-    for ax, (u, v) in zip(axes, ((0, 1), (0, 2)), strict=True):
-        image = ax.scatter(points[order, u], points[order, v], c=scores[order], s=9, cmap=CMAP, linewidths=0)
-        for line in traces:
-            ax.plot(line[:, u], line[:, v], color="crimson", linewidth=1, alpha=0.8)
-            ax.plot(line[0, u], line[0, v], "o", color="crimson", markersize=3)
-        for name, xyz in objects.items():
-            ax.plot(xyz[u], xyz[v], marker="X", markersize=11, color="white", markeredgecolor="black")
-            ax.annotate(name, (xyz[u], xyz[v]), xytext=(6, 6), textcoords="offset points", fontsize=9)
-        ax.scatter(points[picks, u], points[picks, v], s=160, facecolors="none", edgecolors="black", linewidths=2)
-        for rank, pick in enumerate(picks, 1):
-            ax.annotate(str(rank), (points[pick, u], points[pick, v]), xytext=(7, -12), textcoords="offset points")
-        ax.set_xlabel("EE x (m)")
-        ax.set_ylabel(f"EE {'xyz'[v]} (m)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title("top view (xy)" if v == 1 else "side view (xz)", fontsize=11)
-    figure.colorbar(image, ax=axes, shrink=0.85, label=f"score: {score_name}")
-    return str(_png(figure))
-
-
-def starts_page(
-    points: np.ndarray,
-    scores: dict[str, np.ndarray],
-    picks: np.ndarray,
-    candidates: States,
-    traces: list[np.ndarray],
-    metadata: dict[str, Any],
-) -> str:
-    """One self-contained page: the figure, the picks, and where they came from."""
-    from ferlctl.evaluate.report import scene_objects
-
-    starts, record = metadata["starts"], metadata["provenance"]
-    image = starts_figure(points, scores["score"], picks, scene_objects(candidates), traces, starts["score"])
-    first = (
-        "the farthest from the ensemble's training traces first, then each the one farthest from those and the "
-        "picks before"
-        if starts.get("away_from_traces")
-        else "the best first, then each the one farthest from those before"
-    )
-    rows = "".join(
-        f"<tr><td>{rank}</td><td>{pick}</td><td>{scores['score'][pick]:.4f}</td>"
-        f"<td>{scores['disagreement'][pick]:.4f}</td><td>{scores['mean'][pick]:.4f}</td>"
-        f"<td>{points[pick, 0]:.3f}</td><td>{points[pick, 1]:.3f}</td><td>{points[pick, 2]:.3f}</td></tr>"
-        for rank, pick in enumerate(picks, 1)
-    )
-    inputs = "".join(
-        f"<tr><td><code>{html.escape(i['path'])}</code></td><td><code>{i['sha256']}</code></td></tr>"
-        for i in record["inputs"]
-    )
-    settings = ", ".join(
-        f"{html.escape(str(k))}={html.escape(str(v))}" for k, v in sorted(record["parameters"].items())
-    )
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<meta name="ferlctl-artefact" content="{FIGURE_KIND}">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; img-src data:; style-src 'unsafe-inline'">
-<title>ferlctl suggested starts</title>
-<style>
-body {{ font-family: system-ui, sans-serif; margin: 1.5rem auto; padding: 0 1rem; color: #222; max-width: 1320px; }}
-table {{ border-collapse: collapse; font-size: 0.85rem; margin: 0.5rem 0 1rem; }}
-td, th {{ border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: right; }}
-img {{ max-width: 100%; }} .note {{ font-size: 0.9rem; color: #555; }}
-</style></head>
-<body>
-<h1>Suggested trace starts ({html.escape(starts["score"])})</h1>
-<p class="note">{len(starts["members"])} member(s) scored {starts["candidates"]["states"]} candidate states; each
-member's output was min-max normalised over the candidates (a feature means the same up to monotone rescaling).
-Disagreement: the standard deviation of the members' values; weighted: disagreement &times; mean;
-confusion: 0.5 - |mean - 0.5|; optimistic: mean + disagreement.
-The {len(picks)} picks (circled,
-numbered by rank) are spread over the top {starts["pool"]:.0%} of the candidates by score: {first}
-(end-effector position). Red: the ensemble's training traces (dot at the
-start).</p>
-<figure><img alt="candidates coloured by score, picks numbered" src="data:image/png;base64,{image}"></figure>
-<table><tr><th>rank</th><th>candidate</th><th>score</th><th>disagreement</th><th>mean</th>
-<th>EE x</th><th>EE y</th><th>EE z</th></tr>{rows}</table>
-<h2>Provenance</h2>
-<p class="note">ferlctl {html.escape(record["ferlctl_version"])}; {settings}</p>
-<table>{inputs}</table>
-</body></html>
-"""

@@ -14,10 +14,7 @@ remaining steps (no Adam update), so every member equals a training of its own.
 
 from __future__ import annotations
 
-import io
-import itertools
 import math
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,106 +22,25 @@ import torch
 
 from ferlctl import runtime
 from ferlctl.errors import FeatureError
-from ferlctl.features.network import NEGATIVE_SLOPE, Architecture, forward_raw, init_member
-from ferlctl.features.options import TrainConfig
+from ferlctl.features.members import MemberData, TrainedMember, pack, partition, unpack
+from ferlctl.features.network import NEGATIVE_SLOPE, forward_raw
+from ferlctl.features.slabs import Slabs
 from ferlctl.progress import SILENT
 from ferlctl.seeding import rng
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterator
+    from collections.abc import Callable, Sequence
 
+    from ferlctl.features.options import TrainConfig
     from ferlctl.features.tuples import TupleSet
     from ferlctl.progress import Progress
 
+__all__ = ["MemberData", "TrainedMember", "epoch_batches", "ferl_loss", "stacked_gradients", "train_ensemble"]
+
 _aten = torch.ops.aten
 _F = torch.nn.functional
-
-
-@dataclass(frozen=True)
-class MemberData:
-    """What one member learns from: its seed, tuples, and the training rows (for normaliser and bonus)."""
-
-    seed: int
-    tuples: TupleSet
-    rows: np.ndarray
-
-
-@dataclass
-class TrainedMember:
-    """A trained network with its normaliser (min/max raw output over its training states)."""
-
-    seed: int
-    params: list[torch.Tensor]
-    minimum: float
-    maximum: float
-    losses: list[float] = field(default_factory=list)
-    degenerate: bool = False
-
-
-#: Elements per work unit of ATen's fused CPU Adam, which runs a vector loop and then a scalar tail.
-_CHUNK = 16
-
-
-class _Slabs:
-    """Parameters, gradients and Adam moments of E members: one zero-padded row of floats per member.
-
-    Padding every member's row to whole chunks of the fused Adam keeps each element on the same
-    (vector) code path whether its member trains alone or beside others: unpadded, the 1-element
-    output biases of an ensemble of 8 or more took the vector path, a solo run's the scalar one, and
-    the two round differently (members drifted apart within the first epoch).
-    """
-
-    def __init__(self, arch: Architecture, seeds: list[int]) -> None:
-        self.shapes = [s for fan_in, fan_out in arch.shapes() for s in ((fan_in, fan_out), (1, fan_out))]
-        self.bounds = list(itertools.accumulate((r * c for r, c in self.shapes), initial=0))
-        used = self.bounds[-1]
-        count = len(seeds)
-        self.param = torch.zeros(count, -(-used // _CHUNK) * _CHUNK)
-        for e, seed in enumerate(seeds):
-            self.param[e, :used] = torch.cat([p.reshape(-1) for p in init_member(arch, seed)])
-        self.grad, self.avg, self.sq = (torch.zeros_like(self.param) for _ in range(3))
-        self.padding = torch.zeros(count, self.param.shape[1] - used)
-        self.count = torch.zeros(count)  # Adam steps taken, one 0-d view per member for the fused kernel
-        self.rows = [list(t.unbind(0)) for t in (self.param, self.grad, self.avg, self.sq, self.count)]
-        self._views: dict[int, tuple[list[torch.Tensor], list[torch.Tensor]]] = {}
-
-    def _prefix(self, k: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """Views of the first k members, made once: parameters (k, rows, cols), then padding, grad, count."""
-        if k not in self._views:
-            spans = itertools.pairwise(self.bounds)
-            params = [self.param[:k, lo:hi].view(k, r, c) for (lo, hi), (r, c) in zip(spans, self.shapes, strict=True)]
-            self._views[k] = params, [self.padding[:k], self.grad[:k], self.count[:k]]
-        return self._views[k]
-
-    def params(self, k: int) -> list[torch.Tensor]:
-        """The first k members' parameters as stacked (k, rows, cols) views: [W1, b1, W2, b2, ...]."""
-        return self._prefix(k)[0]
-
-    def step(self, k: int, grads: list[torch.Tensor], config: TrainConfig) -> None:
-        """One Adam step (torch.optim.Adam's fused CPU kernel, L2 weight decay) of the first k members."""
-        padding, flat_grad, steps = self._prefix(k)[1]
-        torch.cat([*grads, padding], 1, out=flat_grad)
-        steps.add_(1.0)
-        param, grad, avg, sq, count = (rows[:k] for rows in self.rows)
-        torch._fused_adam_(
-            param,
-            grad,
-            avg,
-            sq,
-            [],
-            count,
-            lr=config.lr,
-            beta1=config.beta1,
-            beta2=config.beta2,
-            weight_decay=config.weight_decay,
-            eps=config.eps,
-            amsgrad=False,
-            maximize=False,
-        )
-
-    def member(self, e: int) -> list[torch.Tensor]:
-        """Member e's parameters as separate contiguous tensors."""
-        return [p[e].clone() for p in self.params(len(self.rows[0]))]
+#: Steps whose batches are gathered at once: the whole epoch's inputs in one kernel, in bounded memory.
+_BLOCK = 256
 
 
 def _output_range(params: list[torch.Tensor], states: torch.Tensor, rows: np.ndarray) -> tuple[float, float]:
@@ -132,15 +48,6 @@ def _output_range(params: list[torch.Tensor], states: torch.Tensor, rows: np.nda
     with torch.no_grad():
         values = forward_raw(params, states[torch.as_tensor(rows)])
     return float(values.min()), float(values.max())
-
-
-def _ranges(slabs: _Slabs, states: torch.Tensor, members: list[MemberData]) -> torch.Tensor:
-    """Per member, max - min of the raw output over its training rows: (E, 1, 1), for the label bonus."""
-    spans = []
-    for e, member in enumerate(members):
-        lo, hi = _output_range([p[e] for p in slabs.params(len(members))], states, member.rows)
-        spans.append(hi - lo)
-    return torch.tensor(spans).reshape(-1, 1, 1)
 
 
 def epoch_batches(members: list[MemberData], rngs: list[np.random.Generator], batch: int) -> dict[str, torch.Tensor]:
@@ -195,67 +102,107 @@ def stacked_gradients(
     f' = softplus(MLP) - label bonus; seen from either state of a tuple, the gradient of its
     output is w * (sigmoid(f'(self) - f'(partner)) - target), so both halves come out of one pass.
     """
-    count = x.shape[0]
-    inputs, pre = [x], []
-    hidden = x
-    layers = len(params) // 2
-    for layer in range(layers - 1):
-        z = torch.baddbmm(params[2 * layer + 1], hidden, params[2 * layer])
+    (first,), rest = grouped_gradients([x], [params[0]], params[1:], y, w, bonus)
+    return [first, *rest]
+
+
+def grouped_gradients(
+    xs: list[torch.Tensor],
+    weights: list[torch.Tensor],
+    rest: list[torch.Tensor],
+    y: torch.Tensor,
+    w: torch.Tensor,
+    bonus: torch.Tensor | None = None,
+    first_out: list[torch.Tensor] | None = None,
+) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """:func:`stacked_gradients` of members in groups of one input width, the groups in order along E.
+
+    ``xs``/``weights``: each group's batch (k, 2B, d) and first-layer weights (k, d, units); ``rest``:
+    every member's [b1, W2, b2, ...]. Only the first layer runs per group. Returns the first-layer
+    weight gradients per group (k, d * units), or writes them into ``first_out`` (k, d, units) and returns
+    none, and the others (E, rows * cols).
+    """
+    count = y.shape[0]
+    layers = len(rest) // 2 + 1
+    if len(xs) == 1:
+        z = torch.baddbmm(rest[0], xs[0], weights[0])
+    else:
+        bounds = np.cumsum([0, *(x.shape[0] for x in xs)])
+        z = torch.cat(
+            [
+                torch.baddbmm(rest[0][lo:hi], x, wt)
+                for x, wt, lo, hi in zip(xs, weights, bounds[:-1], bounds[1:], strict=True)
+            ]
+        )
+    pre = [z]
+    hidden = _F.leaky_relu(z, NEGATIVE_SLOPE)
+    inputs = [hidden]
+    for layer in range(1, layers - 1):
+        z = torch.baddbmm(rest[2 * layer], hidden, rest[2 * layer - 1])
         pre.append(z)
         hidden = _F.leaky_relu(z, NEGATIVE_SLOPE)
         inputs.append(hidden)
     # The one-unit output layer as multiply-and-reduce: bmm picks a GEMV kernel whose rounding depends
     # on the member count, which would make an ensemble member differ from the same seed trained alone.
-    out_weight = params[-2].view(count, 1, -1)  # (E, 1, units)
-    out = ((hidden * out_weight).sum(2) + params[-1].view(count, 1)).view(count, 2, -1)
+    out_weight = rest[-2].view(count, 1, -1)  # (E, 1, units)
+    out = ((hidden * out_weight).sum(2) + rest[-1].view(count, 1)).view(count, 2, -1)
     f = _F.softplus(out) if bonus is None else _F.softplus(out) - bonus
     g_f = (torch.sigmoid(f - f.flip(1)) - y) * w
     grad = _aten.softplus_backward(g_f, out, 1.0, 20.0).view(count, -1, 1)
-    grads: list[torch.Tensor] = [grad] * len(params)  # every entry is replaced below
+    grads: list[torch.Tensor] = [grad] * len(rest)  # every entry is replaced below
     grads[-2] = (hidden * grad).sum(1)
     grads[-1] = grad.sum(1)
     grad = grad * out_weight
-    for layer in range(layers - 2, -1, -1):
+    for layer in range(layers - 2, 0, -1):
         grad = _aten.leaky_relu_backward(grad, pre[layer], NEGATIVE_SLOPE, False)
-        grads[2 * layer] = torch.bmm(inputs[layer].transpose(1, 2), grad).view(count, -1)
-        grads[2 * layer + 1] = grad.sum(1)
-        if layer:
-            grad = torch.bmm(grad, params[2 * layer].transpose(1, 2))
-    return grads
+        grads[2 * layer - 1] = torch.bmm(inputs[layer - 1].transpose(1, 2), grad).view(count, -1)
+        grads[2 * layer] = grad.sum(1)
+        grad = torch.bmm(grad, rest[2 * layer - 1].transpose(1, 2))
+    grad = _aten.leaky_relu_backward(grad, pre[0], NEGATIVE_SLOPE, False)
+    grads[0] = grad.sum(1)
+    parts = [grad] if len(xs) == 1 else grad.split([x.shape[0] for x in xs])
+    if first_out is None:
+        return [torch.bmm(x.transpose(1, 2), g).view(x.shape[0], -1) for x, g in zip(xs, parts, strict=True)], grads
+    for x, g, target in zip(xs, parts, first_out, strict=True):
+        torch.bmm(x.transpose(1, 2), g, out=target)
+    return [], grads
 
 
 def train_ensemble(
-    x: np.ndarray,
+    x: np.ndarray | Sequence[np.ndarray],
     members: list[MemberData],
     config: TrainConfig,
     progress: Progress = SILENT,
 ) -> list[TrainedMember]:
-    """Train one network per member on the raw states ``x`` (N, d) (float32); deterministic per seed.
+    """Train one network per member on its raw states (float32); deterministic per seed.
 
-    With several worker processes set (:func:`ferlctl.runtime.set_workers`), the members are split
-    over forked workers of one torch thread each; every member is the same, bit for bit, as when
-    trained in this process or alone. Denormal floats are flushed to zero while training: late in
-    training, tiny gradients and Adam moments otherwise make every kernel several times slower
-    (measured 2x over 100 epochs).
+    ``x`` is one state matrix (N, d) or several (a member's ``source`` picks one; e.g. the candidate
+    subspaces of selection, which then train as one stacked run). With several worker processes set
+    (:func:`ferlctl.runtime.set_workers`), the members are split over forked workers of one torch
+    thread each; every member is the same, bit for bit, as when trained in this process or alone.
+    Denormal floats are flushed to zero while training: late in training, tiny gradients and Adam
+    moments otherwise make every kernel several times slower (measured 2x over 100 epochs).
     """
     if not members:
         msg = "nothing to train"
         raise FeatureError(msg)
-    parts = _partition(members, config.batch, min(runtime.workers(), len(members)))
+    inputs = [x] if isinstance(x, np.ndarray) else list(x)
+    parts = partition(members, config, min(runtime.workers(), len(members)))
     if len(parts) == 1:
-        return _train_flushed(x, members, config, progress)
-    epochs = [0] * len(parts)
+        return _train_flushed(inputs, members, config, progress)
+    planned = [max(members[e].epochs or config.epochs for e in part) for part in parts]
+    longest = max(planned)
+    done = [0]
 
     def on_tick(part: int) -> None:
-        slowest = min(epochs)
-        epochs[part] += 1
-        if min(epochs) > slowest:
-            progress.advance(1)
+        before = done[0] * longest // sum(planned)
+        done[0] += 1
+        progress.advance(done[0] * longest // sum(planned) - before)
 
     def task(part: list[int]) -> Callable[[Callable[[], None]], bytes]:
         def work(tick: Callable[[], None]) -> bytes:
             torch.set_num_threads(1)
-            return _pack(_train_flushed(x, [members[e] for e in part], config, _Ticks(tick)))
+            return pack(_train_flushed(inputs, [members[e] for e in part], config, _Ticks(tick)))
 
         return work
 
@@ -266,30 +213,8 @@ def train_ensemble(
     payloads = runtime.run_forked([task(part) for part in parts], on_tick, describe)
     trained: dict[int, TrainedMember] = {}
     for part, payload in zip(parts, payloads, strict=True):
-        trained.update(zip(part, _unpack(payload, config, x.shape[1]), strict=True))
+        trained.update(zip(part, unpack(payload, config), strict=True))
     return [trained[e] for e in range(len(members))]
-
-
-#: Fixed cost of a training step in units of one member's arithmetic in it (measured: 1 member 0.46 ms
-#: per step, 10 members 1.4 ms)
-_STEP_OVERHEAD = 3.0
-
-
-def _partition(members: list[MemberData], batch: int, parts: int) -> list[list[int]]:
-    """Member indices split over ``parts`` workers, largest first, each to the worker it delays least.
-
-    A worker's time is its steps (its largest member's batches) times the fixed step cost plus its
-    members' batches.
-    """
-    steps = [math.ceil(len(m.tuples) / batch) for m in members]
-    groups: list[list[int]] = [[] for _ in range(parts)]
-
-    def cost(group: list[int]) -> float:
-        return max(steps[e] for e in group) * _STEP_OVERHEAD + sum(steps[e] for e in group)
-
-    for e in sorted(range(len(members)), key=lambda e: -steps[e]):
-        min(groups, key=lambda g: cost([*g, e])).append(e)
-    return [sorted(g) for g in groups if g]
 
 
 class _Ticks:
@@ -307,99 +232,115 @@ class _Ticks:
             self.tick()
 
 
-def _pack(trained: list[TrainedMember]) -> bytes:
-    """Trained members as a numpy archive (no pickles): what a worker sends back."""
-    buffer = io.BytesIO()
-    np.savez(
-        buffer,
-        seed=np.array([m.seed for m in trained], np.int64),
-        params=np.stack([torch.cat([p.reshape(-1) for p in m.params]).numpy() for m in trained]),
-        minimum=np.array([m.minimum for m in trained]),
-        maximum=np.array([m.maximum for m in trained]),
-        losses=np.array([m.losses for m in trained]),
-        degenerate=np.array([m.degenerate for m in trained]),
-    )
-    return buffer.getvalue()
-
-
-def _unpack(payload: bytes, config: TrainConfig, inputs: int) -> list[TrainedMember]:
-    """The members of :func:`_pack`, read back with pickles refused."""
-    shapes = [
-        s
-        for fan_in, fan_out in Architecture(inputs, config.layers, config.units).shapes()
-        for s in ((fan_in, fan_out), (1, fan_out))
-    ]
-    bounds = list(itertools.accumulate((r * c for r, c in shapes), initial=0))
-    with np.load(io.BytesIO(payload), allow_pickle=False) as archive:
-        arrays = {name: archive[name] for name in archive.files}
-    return [
-        TrainedMember(
-            int(arrays["seed"][e]),
-            [
-                torch.from_numpy(flat[lo:hi].reshape(r, c).copy())
-                for (lo, hi), (r, c) in zip(itertools.pairwise(bounds), shapes, strict=True)
-            ],
-            float(arrays["minimum"][e]),
-            float(arrays["maximum"][e]),
-            [float(v) for v in arrays["losses"][e]],
-            bool(arrays["degenerate"][e]),
-        )
-        for e, flat in enumerate(arrays["params"])
-    ]
-
-
 def _train_flushed(
-    x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Progress
+    inputs: list[np.ndarray], members: list[MemberData], config: TrainConfig, progress: Progress
 ) -> list[TrainedMember]:
     """:func:`_train` with denormals flushed to zero."""
     torch.set_flush_denormal(True)
     try:
-        return _train(x, members, config, progress)
+        return _train(inputs, members, config, progress)
     finally:
         torch.set_flush_denormal(False)
 
 
-def _steps(
-    batches: dict[str, torch.Tensor], bonus: torch.Tensor | None, members: int
-) -> Iterator[tuple[int, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]]:
-    """An epoch's steps: how many (leading) members have a batch, and their batch's rows of every grid."""
-    counts = batches["active"].sum(1).tolist()
-    grids = (batches["idx"].unbind(0), batches["y"].unbind(0), batches["w"].unbind(0))
-    bonuses = bonus.unbind(0) if bonus is not None else [None] * len(counts)
-    for k, idx, y, w, step_bonus in zip(counts, *grids, bonuses, strict=True):
-        if k == members:
-            yield k, idx, y, w, step_bonus
-        else:
-            yield k, idx[:k], y[:k], w[:k], None if step_bonus is None else step_bonus[:k]
+class _Inputs:
+    """The members' state matrices, those of one width stacked into one tensor (one first-layer kernel per width).
 
+    ``offsets[e]``: where member e's source starts in its width's tensor; members are ranked by width.
+    """
 
-def _train(x: np.ndarray, members: list[MemberData], config: TrainConfig, progress: Progress) -> list[TrainedMember]:
-    """Members ranked by tuple count, so that those with a batch at a step are always the first k."""
-    rank = sorted(range(len(members)), key=lambda e: -len(members[e].tuples))
-    ranked = [members[e] for e in rank]
-    states = torch.as_tensor(x, dtype=torch.float32)
-    slabs = _Slabs(Architecture(states.shape[1], config.layers, config.units), [m.seed for m in ranked])
-    rngs = [rng(m.seed) for m in ranked]
-    labelled = any(m.tuples.labelled for m in ranked)
-    curves: list[list[float]] = [[] for _ in ranked]
-    for _epoch in range(config.epochs):
-        batches = epoch_batches(ranked, rngs, config.batch)
-        bonus = batches["bonus"] * _ranges(slabs, states, ranked).unsqueeze(0) if labelled else None
-        for k, idx, y, w, step_bonus in _steps(batches, bonus, len(ranked)):
-            slabs.step(k, stacked_gradients(slabs.params(k), _F.embedding(idx, states), y, w, step_bonus), config)
-        everyone = slabs.params(len(ranked))
-        for e, member in enumerate(ranked):
-            curves[e].append(ferl_loss(states, [p[e] for p in everyone], member.tuples, member.rows))
-        progress.advance(1)
-    trained: list[TrainedMember] = []
-    for e, member in enumerate(ranked):
-        params = slabs.member(e)
-        lo, hi = _output_range(params, states, member.rows)
-        degenerate = not hi > lo  # a collapsed network: constant over its training states
-        trained.append(
-            TrainedMember(member.seed, params, lo, hi if not degenerate else lo + 1.0, curves[e], degenerate)
+    def __init__(self, inputs: list[np.ndarray], members: list[MemberData]) -> None:
+        self.states = [torch.as_tensor(x, dtype=torch.float32) for x in inputs]
+        used = sorted({m.source for m in members})
+        self.widths = sorted({inputs[s].shape[1] for s in used})
+        starts: dict[int, int] = {}
+        self.stacked = []
+        for width in self.widths:
+            sources = [s for s in used if inputs[s].shape[1] == width]
+            lengths = np.cumsum([0, *(len(inputs[s]) for s in sources)])
+            starts.update(zip(sources, (int(v) for v in lengths[:-1]), strict=True))
+            self.stacked.append(torch.cat([self.states[s] for s in sources]))
+        self.rank = sorted(
+            range(len(members)),
+            key=lambda e: (self.widths.index(inputs[members[e].source].shape[1]), -len(members[e].tuples)),
         )
-    return [trained[rank.index(e)] for e in range(len(members))]
+        self.offsets = [starts[members[e].source] for e in self.rank]
+
+
+def _train(
+    inputs: list[np.ndarray], members: list[MemberData], config: TrainConfig, progress: Progress
+) -> list[TrainedMember]:
+    """Members ranked by input width, then tuple count; a member whose epochs are done leaves the run after its last."""
+    data = _Inputs(inputs, members)
+    ranked = [members[e] for e in data.rank]
+    slabs = Slabs(config.layers, config.units, [inputs[m.source].shape[1] for m in ranked], [m.seed for m in ranked])
+    own = [data.states[m.source] for m in ranked]
+    rngs = [rng(m.seed) for m in ranked]
+    offsets = torch.tensor(data.offsets).view(1, -1, 1)
+    alive = list(range(len(ranked)))  # positions in ranked of the members still training
+    curves: list[list[float]] = [[] for _ in ranked]
+    finished: dict[int, TrainedMember] = {}
+    for epoch in range(max(m.epochs or config.epochs for m in ranked)):
+        now = [ranked[e] for e in alive]
+        batches = epoch_batches(now, [rngs[e] for e in alive], config.batch)
+        bonus = None
+        if any(m.tuples.labelled for m in now):
+            bonus = batches["bonus"] * _ranges(slabs, [own[e] for e in alive], now).unsqueeze(0)
+        idx = batches["idx"] + offsets[:, alive]
+        ys, ws, active = batches["y"].unbind(0), batches["w"].unbind(0), batches["active"].numpy()
+        counts = active.sum(1)
+        for lo in range(0, len(idx), _BLOCK):
+            block = [
+                _F.embedding(idx[lo : lo + _BLOCK, start:stop], data.stacked[data.widths.index(width)]).unbind(0)
+                for start, stop, width in slabs.groups
+            ]
+            weights, rest = slabs.params()
+            out = slabs.first_grads()
+            for s, xs in enumerate(zip(*block, strict=True)):
+                step = lo + s
+                step_bonus = None if bonus is None else bonus[step]
+                k = int(counts[step])
+                if k == len(alive) or len(slabs.groups) > 1:
+                    first, others = grouped_gradients(list(xs), weights, rest, ys[step], ws[step], step_bonus, out)
+                else:  # one width, ranked by tuple count: the members with a batch are the first k, the only ones run
+                    first, others = grouped_gradients(
+                        [xs[0][:k]],
+                        [weights[0][:k]],
+                        [p[:k] for p in rest],
+                        ys[step][:k],
+                        ws[step][:k],
+                        None if step_bonus is None else step_bonus[:k],
+                        None if out is None else [out[0][:k]],
+                    )
+                slabs.step(active[step], first, others, config)
+        for e, position in enumerate(alive):
+            params = slabs.member(e)
+            curves[position].append(ferl_loss(own[position], params, ranked[position].tuples, ranked[position].rows))
+        progress.advance(1)
+        done = [e for e, position in enumerate(alive) if (ranked[position].epochs or config.epochs) == epoch + 1]
+        for e in done:
+            finished[alive[e]] = _finish(slabs.member(e), ranked[alive[e]], own[alive[e]], curves[alive[e]])
+        if done:
+            alive = [position for e, position in enumerate(alive) if e not in done]
+            if alive:
+                slabs.keep([e for e in range(len(now)) if e not in done])
+    return [finished[data.rank.index(e)] for e in range(len(members))]
+
+
+def _finish(params: list[torch.Tensor], member: MemberData, states: torch.Tensor, curve: list[float]) -> TrainedMember:
+    """A trained member with its normaliser; a collapsed network (constant over its training states) gets width 1."""
+    lo, hi = _output_range(params, states, member.rows)
+    degenerate = not hi > lo
+    return TrainedMember(member.seed, params, lo, hi if not degenerate else lo + 1.0, curve, degenerate)
+
+
+def _ranges(slabs: Slabs, states: list[torch.Tensor], members: list[MemberData]) -> torch.Tensor:
+    """Per member, max - min of the raw output over its training rows: (E, 1, 1), for the label bonus."""
+    spans = []
+    for e, member in enumerate(members):
+        lo, hi = _output_range(slabs.member(e), states[e], member.rows)
+        spans.append(hi - lo)
+    return torch.tensor(spans).reshape(-1, 1, 1)
 
 
 def ferl_loss(x: np.ndarray | torch.Tensor, params: list[torch.Tensor], tuples: TupleSet, rows: np.ndarray) -> float:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from ferlctl.errors import KinematicsError
+from ferlctl.errors import KinematicsError, UsageError
 from ferlctl.kinematics.states import read_states
 
 if TYPE_CHECKING:
@@ -24,6 +25,13 @@ class FrameError:
     frame: str
     rotation: float
     position: float
+
+
+def check_tolerance(tolerance: float | None) -> float | None:
+    """A tolerance the worst error can exceed: finite and not negative (``nan`` would pass every check)."""
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
+        raise UsageError("give a finite error of 0 or more", parameter="tolerance", value=tolerance)
+    return tolerance
 
 
 def check_against(model: RobotModel, recorded: np.ndarray, dtype: torch.dtype) -> list[FrameError]:

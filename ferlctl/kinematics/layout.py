@@ -255,6 +255,13 @@ class RawStateBuilder:
     """q (B, J) and object xyz -> raw state (B, D), differentiable, in the layout's column order."""
 
     def __init__(self, model: RobotModel, objects: Sequence[str]) -> None:
+        clashes = sorted(set(objects) & set(model.frame_names))
+        if clashes:
+            msg = (
+                f"scene object {clashes[0]!r} has the name of a frame of {model.source}: its columns "
+                f"({clashes[0]}.x, ...) would be the frame's; rename the object"
+            )
+            raise KinematicsError(msg)
         self.model = model
         self.layout = StateLayout(tuple(model.joint_names), tuple(model.frame_names), tuple(objects), model.ee_frame)
 

@@ -1,14 +1,8 @@
-"""Robot models: a URDF's links and joints, built by pytorch-kinematics, evaluated by a batched kernel.
+"""Robot models: a URDF's tree (parsed in ``urdf``), built by pytorch-kinematics, evaluated by a batched kernel.
 
-Kinematics needs links and joints only. The URDF is read here first (plain XML, no DOCTYPE, so no
-entity expansion): links by name, joints by type, parent, child, origin, axis and the position limits
-of revolute and prismatic joints (``RobotModel.limits``, for checking given configurations; continuous
-joints have none). Nothing else is read (visuals, velocity limits, ...); the other elements of <robot>
-(transmissions, gazebo, materials, ...) are counted in one note. The tree is checked here, so a broken
-file is refused with the element and the reason in one line. A joint without an axis turns about x, as
-the URDF specification says (pytorch-kinematics alone would take z); a mimic joint is an independent
-joint angle (noted). The cleaned XML then goes to pytorch-kinematics, which gives the frame tree (BFS
-order, parents, joint types, joint order). Two things are done on top of it:
+The URDF's links and joints are read by ``ferlctl.kinematics.urdf`` (plain XML, checked to form one tree);
+a mimic joint is an independent joint angle (noted). The cleaned XML then goes to pytorch-kinematics, which
+gives the frame tree (BFS order, parents, joint types, joint order). Two things are done on top of it:
 
 * exact origins: pytorch-kinematics converts URDF origins to float32 before building transforms,
   so its float64 path is only ~1e-6 accurate; we rebuild every static offset in float64 from our
@@ -22,8 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import xml.etree.ElementTree as ET
-from collections import Counter
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -33,6 +25,8 @@ import numpy as np
 import torch
 
 from ferlctl.errors import KinematicsError, UsageError
+from ferlctl.inputs import read_user_text
+from ferlctl.kinematics.urdf import DEFAULT_AXIS, parse_urdf
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -40,229 +34,6 @@ if TYPE_CHECKING:
 EMBEDDED_ROBOTS = {"j2s7s300": "j2s7s300.urdf"}
 DEFAULT_ROBOT = "j2s7s300"
 _FIXED, _REVOLUTE, _PRISMATIC = 0, 1, 2
-_MOVABLE = ("revolute", "continuous", "prismatic")
-_UNSUPPORTED = ("floating", "planar")
-_DEFAULT_AXIS = (1.0, 0.0, 0.0)  # the URDF specification's default
-
-_Vector = tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class _Joint:
-    """What the kinematics reads of a URDF joint: its type, its two links, its origin and axis, and its position
-    limits (lower, upper; infinite for continuous joints and joints without a <limit>)."""
-
-    name: str
-    type: str
-    parent: str
-    child: str
-    xyz: _Vector
-    rpy: _Vector
-    axis: _Vector
-    mimic: bool
-    limits: tuple[float, float] = (-math.inf, math.inf)
-
-
-@dataclass(frozen=True)
-class _Kinematics:
-    """The links and joints of a URDF, checked to form one tree, and the count of elements left out."""
-
-    name: str | None
-    links: list[str]
-    joints: list[_Joint]
-    ignored: dict[str, int]
-
-    def xml(self) -> bytes:
-        """The cleaned URDF for pytorch-kinematics: links by name, joints with explicit origin and axis."""
-        robot = ET.Element("robot", {} if self.name is None else {"name": self.name})
-        for link in self.links:
-            ET.SubElement(robot, "link", {"name": link})
-        for joint in self.joints:
-            node = ET.SubElement(robot, "joint", {"name": joint.name, "type": joint.type})
-            ET.SubElement(node, "parent", {"link": joint.parent})
-            ET.SubElement(node, "child", {"link": joint.child})
-            ET.SubElement(node, "origin", {"xyz": _text(joint.xyz), "rpy": _text(joint.rpy)})
-            ET.SubElement(node, "axis", {"xyz": _text(joint.axis)})
-        return ET.tostring(robot)
-
-    def movable_leaves(self) -> list[str]:
-        """Links moved by a movable joint with no movable joint below them: the candidate end effectors."""
-        children: dict[str, list[_Joint]] = {}
-        for joint in self.joints:
-            children.setdefault(joint.parent, []).append(joint)
-
-        def moves_below(link: str) -> bool:
-            return any(j.type in _MOVABLE or moves_below(j.child) for j in children.get(link, []))
-
-        return [j.child for j in self.joints if j.type in _MOVABLE and not moves_below(j.child)]
-
-    def ancestors(self, link: str) -> list[str]:
-        """The links from ``link``'s parent up to the root."""
-        parents = {j.child: j.parent for j in self.joints}
-        chain = []
-        while link in parents:
-            link = parents[link]
-            chain.append(link)
-        return chain
-
-
-def _text(vector: _Vector) -> str:
-    """A vector as URDF text that reads back to the same floats."""
-    return " ".join(repr(v) for v in vector)
-
-
-class _NoDoctype(ET.TreeBuilder):
-    """A tree builder that refuses a DOCTYPE, so no entity is ever declared or expanded."""
-
-    def doctype(self, name: str, pubid: str | None, system: str | None) -> None:
-        """Stop at the declaration."""
-        msg = f"a DOCTYPE declaration (<!DOCTYPE {name}>): a robot model is plain XML, without entities"
-        raise ValueError(msg)
-
-
-def _malformed(source: str, detail: str) -> KinematicsError:
-    """The one-line error for a URDF that cannot be a robot model."""
-    return KinematicsError(f"{source}: malformed URDF: {detail}")
-
-
-def _read_xml(text: str, source: str) -> ET.Element:
-    """The XML tree of a URDF text (a leading byte-order mark or blank lines are allowed)."""
-    parser = ET.XMLParser(target=_NoDoctype())
-    try:
-        parser.feed(text.lstrip("\ufeff \t\r\n"))
-        return parser.close()
-    except ET.ParseError as err:
-        raise _malformed(source, f"not well-formed XML ({err})") from None
-    except ValueError as err:
-        raise _malformed(source, str(err)) from None
-
-
-def _vector(source: str, where: str, node: ET.Element | None, attribute: str, default: _Vector) -> _Vector:
-    """Three finite numbers from an attribute of ``node`` (``default`` when the element or attribute is absent)."""
-    text = None if node is None else node.get(attribute)
-    if node is None or text is None:
-        return default
-    try:
-        x, y, z = (float(v) for v in text.split())
-    except ValueError:
-        x = y = z = math.nan
-    if not all(math.isfinite(v) for v in (x, y, z)):
-        raise _malformed(source, f"{where}: <{_local(node)} {attribute}={text!r}> is not three finite numbers")
-    return x, y, z
-
-
-def _local(node: ET.Element) -> str:
-    """An element's tag without its namespace."""
-    return node.tag.rpartition("}")[2]
-
-
-def _parse_joint(source: str, node: ET.Element, number: int, ns: str, links: set[str]) -> _Joint:
-    """One <joint>, with its links declared and its numbers finite."""
-    name = node.get("name")
-    if not name:
-        raise _malformed(source, f"<joint> number {number} has no name")
-    where = f"joint {name!r}"
-    kind = node.get("type")
-    if kind in _UNSUPPORTED:
-        supported = "only revolute, continuous, prismatic and fixed joints are supported"
-        raise _malformed(source, f"{where} is {kind}: {supported}")
-    if kind not in (*_MOVABLE, "fixed"):
-        raise _malformed(source, f"{where} has no type" if kind is None else f"{where} has an unknown type {kind!r}")
-    ends = []
-    for end in ("parent", "child"):
-        element = node.find(ns + end)
-        link = None if element is None else element.get("link")
-        if not link:
-            raise _malformed(source, f"{where} has no <{end} link=...>")
-        if link not in links:
-            raise _malformed(source, f"{where}: its {end} link {link!r} is not declared by a <link>")
-        ends.append(link)
-    origin = node.find(ns + "origin")
-    xyz = _vector(source, where, origin, "xyz", (0.0, 0.0, 0.0))
-    rpy = _vector(source, where, origin, "rpy", (0.0, 0.0, 0.0))
-    axis = _vector(source, where, node.find(ns + "axis"), "xyz", _DEFAULT_AXIS)
-    if kind in _MOVABLE and not any(axis):
-        raise _malformed(source, f"{where}: its <axis> is zero")
-    limits = _limits(source, where, node.find(ns + "limit")) if kind in ("revolute", "prismatic") else None
-    mimic = node.find(ns + "mimic") is not None
-    return _Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, mimic, *([limits] if limits else []))
-
-
-def _limits(source: str, where: str, node: ET.Element | None) -> tuple[float, float] | None:
-    """The (lower, upper) position limits of a <limit> element (the URDF default 0 for an absent bound)."""
-    if node is None:
-        return None
-    try:
-        lower, upper = float(node.get("lower", "0")), float(node.get("upper", "0"))
-    except ValueError:
-        lower = upper = math.nan
-    if not (math.isfinite(lower) and math.isfinite(upper) and lower <= upper):
-        raise _malformed(
-            source, f"{where}: <limit lower={node.get('lower')!r} upper={node.get('upper')!r}> is no range"
-        )
-    return lower, upper
-
-
-def _check_tree(source: str, links: list[str], joints: list[_Joint]) -> None:
-    """Every link has at most one parent joint, no joints form a cycle, and there is exactly one root."""
-    parent_of: dict[str, _Joint] = {}
-    for joint in joints:
-        if joint.child in parent_of:
-            first = parent_of[joint.child].name
-            raise _malformed(source, f"link {joint.child!r} is the child of two joints, {first!r} and {joint.name!r}")
-        parent_of[joint.child] = joint
-    roots = [link for link in links if link not in parent_of]
-    reached, todo = set(roots), list(roots)
-    while todo:
-        link = todo.pop()
-        for joint in joints:
-            if joint.parent == link and joint.child not in reached:
-                reached.add(joint.child)
-                todo.append(joint.child)
-    for link in links:
-        if link not in reached:  # following its parents never reaches a root: they loop
-            path = [link]
-            while (parent := parent_of[path[-1]].parent) not in path:
-                path.append(parent)
-            loop = path[path.index(parent) :][::-1]  # parent to child
-            start = loop.index(min(loop, key=links.index))  # begin where the file does
-            loop = loop[start:] + loop[:start]
-            names = ", ".join(repr(parent_of[child].name) for child in loop)
-            raise _malformed(source, f"the joints {names} form a cycle ({' -> '.join([*loop, loop[0]])})")
-    if len(roots) > 1:
-        detail = f"{len(roots)} root links ({', '.join(roots)}): the joints must connect all links in one tree"
-        raise _malformed(source, detail)
-
-
-def _parse_urdf(text: str, source: str) -> _Kinematics:
-    """The links and joints of a URDF text, checked; everything else is counted and left out."""
-    root = _read_xml(text, source)
-    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
-    if root.tag != ns + "robot":
-        raise _malformed(source, f"the top element is <{_local(root)}>, not <robot>")
-    xacro = [_local(node) for node in root.iter() if node.tag.startswith("{") and "xacro" in node.tag.partition("}")[0]]
-    if xacro:
-        raise _malformed(source, f"unexpanded xacro (<xacro:{xacro[0]}>): expand it with xacro first")
-    links: list[str] = []
-    for number, node in enumerate(root.findall(ns + "link"), 1):
-        name = node.get("name")
-        if not name:
-            raise _malformed(source, f"<link> number {number} has no name")
-        if name in links:
-            raise _malformed(source, f"link {name!r} is declared twice")
-        links.append(name)
-    if not links:
-        raise _malformed(source, "no <link> elements")
-    joints: list[_Joint] = []
-    declared = set(links)
-    for number, node in enumerate(root.findall(ns + "joint"), 1):
-        joint = _parse_joint(source, node, number, ns, declared)
-        if any(j.name == joint.name for j in joints):
-            raise _malformed(source, f"joint {joint.name!r} is declared twice")
-        joints.append(joint)
-    _check_tree(source, links, joints)
-    ignored = Counter(_local(node) for node in root if node.tag not in (ns + "link", ns + "joint"))
-    return _Kinematics(root.get("name"), links, joints, dict(ignored))
 
 
 def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
@@ -309,7 +80,7 @@ class RobotModel:
 
         self.source = source
         self.urdf_sha256 = hashlib.sha256(urdf_text.encode()).hexdigest()
-        kinematics = _parse_urdf(urdf_text, source)
+        kinematics = parse_urdf(urdf_text, source)
         links = set(kinematics.links)
         for name, role in ((base, "base"), (ee, "end-effector")):
             if name is not None and name not in links:
@@ -348,7 +119,7 @@ class RobotModel:
             joint = int(chain.joint_indices[idx])
             urdf_joint = joints_by_child[name] if parent >= 0 else None
             rotation, translation = np.eye(3), np.zeros(3)
-            axis = np.asarray(_DEFAULT_AXIS)
+            axis = np.asarray(DEFAULT_AXIS)
             if urdf_joint is not None:
                 rotation = _rpy_matrix(urdf_joint.rpy)
                 translation = np.asarray(urdf_joint.xyz, dtype=np.float64)
@@ -387,14 +158,7 @@ class RobotModel:
             msg = "give either `robot` or `urdf`, not both"
             raise UsageError(msg)
         if urdf is not None:
-            try:
-                text = Path(urdf).read_text()
-            except FileNotFoundError:
-                msg = f"{urdf}: no such URDF file"
-                raise UsageError(msg) from None
-            except UnicodeDecodeError:
-                msg = f"{urdf}: not a text URDF file"
-                raise KinematicsError(msg) from None
+            text = read_user_text(Path(urdf), "URDF file", error=KinematicsError)
             return cls(text, str(urdf), base=base, ee=ee)
         name = robot or DEFAULT_ROBOT
         if name not in EMBEDDED_ROBOTS:

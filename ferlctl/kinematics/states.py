@@ -165,6 +165,9 @@ def build_states(
         raise KinematicsError(msg)
     dataset, traces = meta["dataset"], meta["traces"]
     check_joints(model, list(dataset["joints"]), where)
+    if not table.num_rows:  # an empty states file would only fail later, far from its cause
+        msg = f"{where}: holds no rows; there are no states to compute"
+        raise KinematicsError(msg)
     frame = table.select(["trace", "step", *model.joint_names])
     q = np.column_stack([frame.column(j).to_numpy() for j in model.joint_names]).astype(np.float64)
     if not np.isfinite(q).all():

@@ -1,30 +1,21 @@
-"""The authors' TrajOpt problem in torch, batched over start-goal pairs, and a trajectory scorer.
+"""The authors' TrajOpt problem in torch, batched over start-goal pairs, over a cost it is handed; and a scorer.
 
-Problem (``trajopt_planner.py`` of andreea7b/FERL): 5 knots in joint space, start and goal fixed, the 3
-inner knots x 7 joints free; cost = 0.22 * sum_t ||q_t - q_{t-1}||^2 (TrajOpt's ``joint_vel``) +
-sum over segments of (sum_k theta_k * mean of phi_k / range_k at the 4 points (1+s)/4 along the segment)
-* ||q_t - q_{t-1}||, where the learned terms' part enters as its absolute value (TrajOpt "ABS" error cost,
-as the authors add learned features), so a learned feature below its training minimum is no reward.
-The table (end effector not below z = -0.1016 m) is a smooth penalty, ``penalty * sum max(0, limit +
-margin - z)^2`` at every upsampled waypoint (margin 1 cm): the margin absorbs the small violation a
-quadratic penalty leaves, so the limit itself holds where the robot is sent. The result is
-upsampled to 41 waypoints (T = 20 s, dt = 0.5 s) by linear interpolation in joint space between
-knots at uniform times, as the authors' ``Trajectory.upsample`` does.
-
-Solver (:func:`batched_structured_bfgs`): a quasi-Newton trust-region method batched over problems.
-The efficiency term's Hessian is exact and the table penalty's is Gauss-Newton; a damped BFGS matrix
-per problem learns the rest. Each problem has its own damping (trust region), so independent problems
-never couple, and takes one evaluation per iteration; converged problems leave the batch. Optional
+cost = 0.22 * sum_t ||q_t - q_{t-1}||^2 (TrajOpt's ``joint_vel``) + sum over segments of (sum_k theta_k *
+mean of phi_k / range_k at the 4 points (1+s)/4 along the segment) * ||q_t - q_{t-1}||, where the learned
+terms' part enters as its absolute value (TrajOpt "ABS" error cost, as the authors add learned features),
+so a learned feature below its training minimum is no reward. The features, weights and path weights
+come from the :class:`~ferlctl.planning.cost.PlanningCost` the planner is given (a reward's, an IRL
+network's). The table (end effector not below z = -0.1016 m) is a smooth penalty, ``penalty * sum
+max(0, limit + margin - z)^2`` at every upsampled waypoint (margin 1 cm): the margin absorbs the small
+violation a quadratic penalty leaves, so the limit itself holds where the robot is sent. The problem's
+shape is :class:`~ferlctl.planning.problem.Problem`; the solver :mod:`ferlctl.planning.bfgs`. Optional
 random restarts perturb the inner knots of the straight line; the best per pair is kept.
-
-Joint angles are in ferlctl's convention, the one the arm's driver records and ferlctl's kinematics
-reproduces frames from; the authors' OpenRAVE model needs pi added to joint 3 (``waypt[2] += pi``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Generic, TypeVar
 
 import numpy as np
 import torch
@@ -32,100 +23,17 @@ import torch
 from ferlctl.errors import KinematicsError, UsageError
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.reward.terms import build_cost
+from ferlctl.planning.bfgs import batched_structured_bfgs
+from ferlctl.planning.problem import JOINT_CONVENTION, TABLE_LIMIT, Problem, Solver, straight_line
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Mapping
-
-    from ferlctl.reward.terms import Reward
+    from ferlctl.planning.cost import PlanningCost
     from ferlctl.scene import Objects
 
-TABLE_LIMIT = -0.1016
-JOINT_CONVENTION = "ferlctl (as recorded by the JACO2 driver; the authors' OpenRAVE model adds pi to joint 3)"
-
-
-@dataclass(frozen=True)
-class Problem:
-    """The optimisation problem's shape and constants (defaults: the authors')."""
-
-    knots: int = 5
-    interpolation: int = 4
-    efficiency: float = 0.22
-    horizon: float = 20.0
-    timestep: float = 0.5
-    table_limit: float | None = TABLE_LIMIT
-    table_margin: float = 0.01
-    penalty: float = 1e4
-
-    def __post_init__(self) -> None:
-        if self.knots < 2 or self.interpolation < 1:
-            msg = f"knots {self.knots} and interpolation {self.interpolation}: need at least 2 knots and 1 point"
-            raise UsageError(msg)
-        if not (self.horizon > 0 and 0 < self.timestep <= self.horizon):
-            msg = f"horizon {self.horizon} s and timestep {self.timestep} s: need 0 < timestep <= horizon"
-            raise UsageError(msg)
-        if self.waypoints < self.knots:
-            msg = f"timestep {self.timestep} s gives {self.waypoints} waypoints, fewer than the {self.knots} knots"
-            raise UsageError(msg)
-        if self.penalty < 0 or self.table_margin < 0:
-            msg = f"penalty {self.penalty} and table_margin {self.table_margin} must not be negative"
-            raise UsageError(msg)
-
-    @property
-    def waypoints(self) -> int:
-        """Upsampled waypoints: int(T / dt) + 1, as the authors' ``replan``."""
-        return int(self.horizon / self.timestep) + 1
-
-    def times(self) -> np.ndarray:
-        """Times (s) of the upsampled waypoints; the last is clamped to the horizon."""
-        times: np.ndarray = np.minimum(np.arange(self.waypoints) * (self.horizon / (self.waypoints - 1)), self.horizon)
-        return times
-
-    def upsample_matrix(self) -> np.ndarray:
-        """(N, K) weights: waypoint i = sum_k W[i, k] knot_k, linear between knots at uniform times."""
-        span = self.horizon / (self.knots - 1)
-        position = self.times() / span
-        segment = np.minimum(np.floor(position).astype(int), self.knots - 2)
-        fraction = position - segment
-        matrix = np.zeros((self.waypoints, self.knots))
-        rows = np.arange(self.waypoints)
-        matrix[rows, segment] = 1.0 - fraction
-        matrix[rows, segment + 1] += fraction
-        return matrix
-
-    def feature_matrix(self) -> np.ndarray:
-        """((K-1) * S, K) weights of the points (1+s)/S along each segment where features are averaged."""
-        fractions = (1.0 + np.arange(self.interpolation)) / self.interpolation
-        matrix = np.zeros(((self.knots - 1) * self.interpolation, self.knots))
-        for segment in range(self.knots - 1):  # K-1 = 4 rows blocks, built once
-            rows = slice(segment * self.interpolation, (segment + 1) * self.interpolation)
-            matrix[rows, segment] = 1.0 - fractions
-            matrix[rows, segment + 1] = fractions
-        return matrix
-
-
-@dataclass(frozen=True)
-class Solver:
-    """How to solve: iterations (one evaluation each), step cap and first step (rad), stopping tolerances,
-    random restarts (normal noise of ``restart_scale`` rad on the inner knots), problems per batch."""
-
-    iterations: int = 50
-    max_step: float = 1.0
-    first_step: float = 0.1
-    ftol: float = 1e-9
-    gtol: float = 1e-6
-    restarts: int = 0
-    restart_scale: float = 1.0
-    seed: int = 0
-    chunk: int = 4096
-
-    def __post_init__(self) -> None:
-        if self.iterations < 0 or self.restarts < 0 or self.chunk < 1:
-            msg = f"iterations {self.iterations}, restarts {self.restarts}, chunk {self.chunk}: out of range"
-            raise UsageError(msg)
-        if not (self.max_step > 0 and self.first_step > 0 and self.restart_scale >= 0):
-            msg = "max_step and first_step must be positive, restart_scale not negative"
-            raise UsageError(msg)
+#: Also importable from here, where they lived before the problem had its own module.
+#: The planner's cost type: what it was handed, so ``planner.cost`` keeps its own type.
+CostT = TypeVar("CostT", bound="PlanningCost")
+__all__ = ["JOINT_CONVENTION", "TABLE_LIMIT", "PlanResult", "Planner", "Problem", "Scores", "Solver", "straight_line"]
 
 
 @dataclass
@@ -153,38 +61,31 @@ class Scores:
     total: np.ndarray  # (B,)
 
 
-def straight_line(starts: torch.Tensor, goals: torch.Tensor, count: int) -> torch.Tensor:
-    """(B, count, J) configurations evenly spaced on the joint-space segment from start to goal."""
-    fractions = torch.linspace(0.0, 1.0, count, dtype=starts.dtype).reshape(1, count, 1)
-    return starts.unsqueeze(1) + fractions * (goals - starts).unsqueeze(1)
-
-
-class Planner:
-    """A reward and a scene made into the batched trajectory problem, its solver and its scorer."""
+class Planner(Generic[CostT]):
+    """A cost and a scene made into the batched trajectory problem, its solver and its scorer (the cost is
+    handed in, as imitation's algorithms take their reward network; its weights may change between calls)."""
 
     def __init__(
         self,
-        reward: Reward,
+        cost: CostT,
         objects: Objects,
         *,
         model: RobotModel | None = None,
         problem: Problem | None = None,
         dtype: torch.dtype = torch.float32,
-        modules: Mapping[str, torch.nn.Module] | None = None,
-        members: int | None = None,
     ) -> None:
         self.problem = problem or Problem()
-        self.reward = reward
         self.model = model or RobotModel.load(None, None)
         self.builder = RawStateBuilder(self.model, list(objects))
         self.layout = self.builder.layout
+        if cost.layout != self.layout:
+            msg = (
+                f"the cost reads raw states of objects ({', '.join(cost.layout.objects) or 'none'}) and frames "
+                f"other than the scene's ({', '.join(self.layout.objects) or 'none'})"
+            )
+            raise UsageError(msg, parameter="cost")
         self.dtype = dtype
-        # modules: in-memory state modules by term name, e.g. an IRL network in training
-        # members: a grouped cost, one reward per run planned in one batch (``plan(..., groups=)``)
-        self.cost = build_cost(reward, self.layout, dtype=dtype, modules=modules, members=members)
-        self.term_names = [t.name for t in reward.terms]
-        computed = self.cost.state_names + self.cost.path_names
-        self._score_order = [computed.index(name) for name in self.term_names]
+        self.cost = cost
         self.objects = (
             torch.tensor([objects[n] for n in objects], dtype=dtype).reshape(len(objects), 3) if objects else None
         )
@@ -198,7 +99,17 @@ class Planner:
         self.feature_rows = inverse[: len(feature)]
         self.waypoint_rows = inverse[len(feature) :]
         self.upsample = upsample.to(dtype)
-        self.efficiency = float(self.problem.efficiency) + float(self.cost.path_weights.sum())
+
+    @property
+    def term_names(self) -> list[str]:
+        """The cost's terms in score order."""
+        return list(self.cost.names)
+
+    @property
+    def efficiency(self) -> float:
+        """The coefficient of sum ||q_t - q_{t-1}||^2 over the knots: TrajOpt's joint_vel and the path terms,
+        read from the cost at each use, so new weights of a cost apply without a new planner."""
+        return float(self.problem.efficiency) + float(self.cost.path_weights.sum())
 
     # ---- the problem ---- #
 
@@ -248,7 +159,7 @@ class Planner:
 
     def score(self, waypoints: np.ndarray, chunk: int = 1024) -> Scores:
         """Per-term costs of (B, N, J) trajectories as the authors' ``featurize`` sums them: state features
-        at waypoints 1..N-1 (the start is skipped), efficiency on consecutive waypoints; in reward order."""
+        at waypoints 1..N-1 (the start is skipped), efficiency on consecutive waypoints; in the cost's order."""
         w = torch.as_tensor(np.asarray(waypoints, dtype=np.float64), dtype=self.dtype)
         if w.ndim != 3 or w.shape[2] != self.joints or w.shape[1] < 2:
             msg = f"trajectories: expected shape (B, N >= 2, {self.joints}), got {tuple(w.shape)}"
@@ -262,8 +173,10 @@ class Planner:
                 steps = part[:, 1:] - part[:, :-1]
                 path = (steps * steps).sum((1, 2)).unsqueeze(1) * self.cost.path_weights
                 parts.append(torch.cat([state, path], 1))
-        costs = torch.cat(parts).to(torch.float64).numpy()[:, self._score_order]
-        return Scores(list(self.term_names), costs, costs.sum(1))
+        computed = self.cost.state_names + self.cost.path_names
+        names = self.term_names
+        costs = torch.cat(parts).to(torch.float64).numpy()[:, [computed.index(name) for name in names]]
+        return Scores(names, costs, costs.sum(1))
 
     # ---- solving ---- #
 
@@ -280,7 +193,7 @@ class Planner:
         """Plan every (start, goal) pair (rad, ferlctl convention) from the straight line, or from ``seed``
         knots (B, K, J) such as the previous plan (the authors' ``replan(..., seed=...)``), plus restarts.
         ``groups`` (B,) plans pair b under member ``groups[b]`` of a grouped cost (several runs' rewards,
-        e.g. one IRL network per seed, solved in one batch; see :class:`ferlctl.reward.terms.RewardCost`);
+        e.g. one IRL network per seed, solved in one batch; see :class:`~ferlctl.planning.cost.PlanningCost`);
         ``weights`` (B, S) gives each pair its own weights of the state terms (``cost.state_names``), e.g.
         a grid of rewards planned in one batch."""
         solver = solver or Solver()
@@ -420,87 +333,3 @@ class Planner:
 
         x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver)
         return x.to(self.dtype), f, iterations
-
-
-def batched_structured_bfgs(
-    fun: Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
-    x0: torch.Tensor,
-    solver: Solver,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Minimise P independent problems at once, one evaluation per iteration.
-
-    ``fun(x, rows)`` gives values (R,), gradients (R, n) and the known part of the Hessian (R, n, n)
-    (exact efficiency term, Gauss-Newton table penalty); a damped BFGS matrix per problem learns the
-    rest from secants with the known part removed. Each problem takes the Levenberg-Marquardt step
-    (B + known + lambda I) d = -g with its own lambda, kept if the decrease is a fair share of the
-    model's prediction; lambda shrinks after good steps and grows after bad ones (a trust region,
-    like TrajOpt's). Converged problems leave the batch. Returns x, f and iterations per problem.
-    """
-    problems, n = x0.shape
-    eps = torch.finfo(x0.dtype).eps
-    ftol = max(solver.ftol, 10 * eps)
-    eye = torch.eye(n, dtype=x0.dtype)
-    x = x0.clone()
-    f, g, known = fun(x, torch.arange(problems))
-    learned = x.new_zeros(problems, n, n)
-    started = torch.zeros(problems, dtype=torch.bool)
-    damping = (g.abs().amax(1) / solver.first_step).clamp(min=1e-8)  # first step about first_step rad
-    iterations = torch.zeros(problems, dtype=torch.long)
-    active = g.abs().amax(1) > solver.gtol
-    for _ in range(solver.iterations):
-        rows = torch.nonzero(active).flatten()
-        if len(rows) == 0:
-            break
-        hessian = learned[rows] + known[rows]
-        factor, info = torch.linalg.cholesky_ex(hessian + damping[rows, None, None] * eye)
-        while bool((info > 0).any()):  # indefinite by rounding: more damping
-            damping[rows[info > 0]] *= 4.0
-            factor, info = torch.linalg.cholesky_ex(hessian + damping[rows, None, None] * eye)
-        step = -torch.cholesky_solve(g[rows].unsqueeze(2), factor).squeeze(2)
-        step = step * torch.clamp(solver.max_step / step.abs().amax(1).clamp(min=eps), max=1.0).unsqueeze(1)
-        predicted = -((g[rows] * step).sum(1) + 0.5 * (step * (hessian @ step.unsqueeze(2)).squeeze(2)).sum(1))
-        f_new, g_new, k_new = fun(x[rows] + step, rows)
-        iterations[rows] += 1
-        decrease = f[rows] - f_new
-        ratio = torch.where(torch.isfinite(f_new), decrease / predicted.clamp(min=eps * (1.0 + f[rows].abs())), -1.0)
-        good = ratio > 1e-4
-        damping[rows] = torch.where(
-            ratio > 0.75, damping[rows] / 3.0, torch.where(ratio < 0.25, damping[rows] * 4.0, damping[rows])
-        )
-        finite = torch.isfinite(f_new) & torch.isfinite(g_new).all(1)
-        rest = g_new - g[rows] - (k_new @ step.unsqueeze(2)).squeeze(2)
-        moved = finite & (
-            torch.linalg.vector_norm(step, dim=1) > eps * (1.0 + torch.linalg.vector_norm(x[rows], dim=1))
-        )
-        update = rows[moved]
-        learned[update] = _damped_bfgs(learned[update], step[moved], rest[moved], started[update])
-        started[update] = True
-        kept = rows[good]
-        x[kept] = x[kept] + step[good]
-        f[kept], g[kept], known[kept] = f_new[good], g_new[good], k_new[good]
-        converged = good & ((decrease <= ftol * (1.0 + f[rows].abs())) | (g_new.abs().amax(1) <= solver.gtol))
-        active[rows[converged]] = False
-        active[rows[damping[rows] > 1e12]] = False  # no step helps: a minimum at this precision
-    return x, f, iterations
-
-
-def _damped_bfgs(b: torch.Tensor, s: torch.Tensor, y: torch.Tensor, started: torch.Tensor) -> torch.Tensor:
-    """Powell-damped BFGS update of Hessian approximations b (R, n, n) with steps s and secants y; an
-    unstarted b is first set to |y| / |s| times the identity. Updates that rounding made unsafe are skipped."""
-    tiny = torch.finfo(s.dtype).tiny
-    scale = torch.linalg.vector_norm(y, dim=1) / torch.linalg.vector_norm(s, dim=1)
-    eye = torch.eye(s.shape[1], dtype=s.dtype)
-    b = torch.where(started[:, None, None], b, scale.clamp(min=1e-8)[:, None, None] * eye)
-    bs = (b @ s.unsqueeze(2)).squeeze(2)
-    sbs = (s * bs).sum(1)
-    sy = (s * y).sum(1)
-    theta = torch.where(sy >= 0.2 * sbs, torch.ones_like(sy), 0.8 * sbs / (sbs - sy).clamp(min=tiny))
-    r = theta.unsqueeze(1) * y + (1.0 - theta).unsqueeze(1) * bs
-    sr = (s * r).sum(1)
-    safe = (sbs > 0) & (sr > 0)
-    sbs, sr = sbs.clamp(min=tiny), sr.clamp(min=tiny)
-    updated = (
-        b - bs.unsqueeze(2) * bs.unsqueeze(1) / sbs[:, None, None] + r.unsqueeze(2) * r.unsqueeze(1) / sr[:, None, None]
-    )
-    updated = 0.5 * (updated + updated.transpose(1, 2))
-    return torch.where((safe & torch.isfinite(updated).all(2).all(1))[:, None, None], updated, b)

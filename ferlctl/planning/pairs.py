@@ -21,7 +21,7 @@ import torch
 
 from ferlctl.artefacts import read_table, write_table
 from ferlctl.errors import ArtefactError, KinematicsError, UsageError
-from ferlctl.planning.optimizer import JOINT_CONVENTION, TABLE_LIMIT
+from ferlctl.planning.problem import JOINT_CONVENTION, TABLE_LIMIT
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from ferlctl.artefacts import read_table, write_table
 from ferlctl.errors import ArtefactError
-from ferlctl.planning.optimizer import JOINT_CONVENTION
+from ferlctl.planning.problem import JOINT_CONVENTION
 
 if TYPE_CHECKING:
     from pathlib import Path

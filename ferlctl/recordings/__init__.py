@@ -1,4 +1,9 @@
-"""Recordings: ROS1/rosbag2/MCAP back-ends, segmentation and the ingest stage; writers for generated data."""
+"""Recordings: ROS1/rosbag2/MCAP back-ends, segmentation and the ingest stage; the writer of generated data.
+
+``registry`` holds the table of back-ends (``ros1``, ``rosbag2``, ``mcap_file``): each recognises its
+container by content and reads intact input through the field's library (rosbags, mcap), falling back
+to our scanners (``ros1_scan``, ``sqlite3_scan``, ``mcap_scan``) to locate damage and to salvage.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,7 @@ from ferlctl._lazy import lazy
 __all__ = [
     "Correction",
     "CorrectionOptions",
+    "CorrectionSession",
     "CorrectionsArtefact",
     "FieldSpec",
     "IngestOptions",
@@ -25,6 +31,7 @@ __all__ = [
     "read_corrections",
     "write_correction",
     "write_mcap",
+    "write_recording",
     "write_ros1",
     "write_rosbag2",
 ]
@@ -33,25 +40,27 @@ __getattr__ = lazy(
     {
         "FieldSpec": "options",
         "IngestOptions": "options",
-        "IngestResult": "dataset",
-        "Recording": "base",
+        "IngestResult": "ingest_stage",
+        "Recording": "recording",
         "Session": "writers",
-        "TopicData": "base",
-        "TopicInfo": "base",
-        "detect_format": "containers",
-        "expand_inputs": "containers",
-        "ingest": "dataset",
-        "open_recording": "containers",
+        "TopicData": "recording",
+        "TopicInfo": "recording",
+        "detect_format": "registry",
+        "expand_inputs": "registry",
+        "ingest": "ingest_stage",
+        "open_recording": "registry",
         "write_mcap": "writers",
         "write_ros1": "writers",
         "write_rosbag2": "writers",
         "Correction": "corrections",
         "CorrectionOptions": "options",
         "read_correction": "corrections",
-        "read_corrections": "corrections",
-        "load_correction": "corrections",
-        "corrections_artefact": "corrections",
-        "CorrectionsArtefact": "corrections",
-        "write_correction": "corrections",
+        "read_corrections": "corrections_parquet",
+        "load_correction": "corrections_parquet",
+        "corrections_artefact": "corrections_parquet",
+        "CorrectionsArtefact": "corrections_parquet",
+        "CorrectionSession": "writers",
+        "write_correction": "writers",
+        "write_recording": "writers",
     },
 )

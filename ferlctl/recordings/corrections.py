@@ -6,11 +6,8 @@ A person pushes the arm while it executes a plan. The recording holds ``sensor_m
 and optional JSON annotations (``{"event": "correction_session", "torque_baseline": [...]}``).
 A push is a run of samples whose torque minus the baseline exceeds the per-joint threshold on some
 joint while a plan executes (the authors' ``INTERACTION_TORQUE_EPSILON`` test); its torque samples
-are u_H. The writer here produces the same layout for the simulated person and the tests.
-
-``ingest --kind corrections`` turns a recording into a corrections artefact (schemas/corrections.md):
-a Parquet of every push's torque samples, with its plans, the tracked ends and the recording's hash
-in the metadata; :func:`load_correction` reads either form.
+are u_H. Recordings are opened through the same registry as every other; ``writers`` writes this
+layout for the simulated person and the tests, ``corrections_parquet`` is the artefact ``ingest`` makes.
 """
 
 from __future__ import annotations
@@ -20,15 +17,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 
-from ferlctl.errors import ArtefactError, RecordingError, UsageError
-from ferlctl.recordings.containers import open_recording
+from ferlctl.errors import RecordingError, UsageError
 from ferlctl.recordings.decode import LayoutError, decode_bulk
 from ferlctl.recordings.joints import JOINT_STATE, extract_joints
 from ferlctl.recordings.options import AUTHORS_BASELINE, AUTHORS_EPSILON, PLAN_TOPIC, CorrectionOptions
-from ferlctl.recordings.writers import ANNOTATION_TOPIC, DEFAULT_TOPIC
-from ferlctl.vocabulary import Format, Units
+from ferlctl.recordings.registry import open_recording
+from ferlctl.vocabulary import Units
 
 __all__ = ["AUTHORS_BASELINE", "AUTHORS_EPSILON", "PLAN_TOPIC", "CorrectionOptions"]  # re-exported
 
@@ -36,16 +31,9 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
-    from rosbags.typesys.store import Typestore
+    from ferlctl.recordings.recording import TopicData
 
-    from ferlctl.recordings.base import TopicData
-
-TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
-STRING = "std_msgs/msg/String"
 SESSION_EVENT = "correction_session"
-#: Schema name of the corrections artefact's facts (metadata ``ferlctl.corrections``).
-CORRECTIONS_SCHEMA = "ferlctl.corrections"
-CORRECTIONS_VERSION = 1
 
 
 @dataclass
@@ -215,250 +203,3 @@ def read_correction(path: Path, options: CorrectionOptions | None = None) -> Cor
 def no_push(path: Path) -> RecordingError:
     """The error of a recording in which nobody pushed."""
     return RecordingError(f"{path}: no push above the torque thresholds while a plan executed")
-
-
-# ---- the corrections artefact (ingest --kind corrections) ---- #
-
-
-@dataclass
-class CorrectionsArtefact:
-    """A correction recording as an artefact: one row per torque sample, the facts and the plans (metadata)."""
-
-    table: pa.Table
-    facts: dict[str, Any]
-    plans: list[dict[str, Any]]
-    inputs: list[Path]
-
-
-def corrections_artefact(path: Path, options: CorrectionOptions | None = None) -> CorrectionsArtefact:
-    """Read one correction recording into the corrections artefact; a recording without a push is refused."""
-    correction = read_correction(path, options)
-    if not correction.pushes:
-        raise no_push(path)
-    index = {id(p): i for i, p in enumerate(correction.plans)}
-    sizes = [len(p.times) for p in correction.pushes]
-    columns: dict[str, Any] = {
-        "push": pa.array(np.repeat(np.arange(len(sizes), dtype=np.int32), sizes)),
-        "plan": pa.array(
-            np.repeat([index[id(p.plan)] if p.plan is not None else -1 for p in correction.pushes], sizes).astype(
-                np.int32
-            )
-        ),
-        "stamp_ns": pa.array(
-            np.concatenate(
-                [p.start_ns + np.round((p.times - p.times[0]) * 1e9).astype(np.int64) for p in correction.pushes]
-            )
-        ),
-        "time_s": pa.array(np.concatenate([p.times for p in correction.pushes])),
-    }
-    torques = np.concatenate([p.torques for p in correction.pushes])
-    columns.update({name: pa.array(torques[:, j]) for j, name in enumerate(correction.joints)})
-    facts = {
-        "schema": CORRECTIONS_SCHEMA,
-        "schema_version": CORRECTIONS_VERSION,
-        "source": str(path),
-        "joints": list(correction.joints),
-        "units": {"torque": "N m", "angle": "rad", "time_s": "s since the push's plan started"},
-        "baseline": correction.baseline.tolist(),
-        "epsilon": correction.epsilon.tolist(),
-        "push_count": len(sizes),
-        "sample_count": int(sum(sizes)),
-        "push_starts_ns": [p.start_ns for p in correction.pushes],
-        "tracked": {
-            "start_ns": int(correction.times_ns[0]),
-            "end_ns": int(correction.times_ns[-1]),
-            "start": correction.positions[0].tolist(),
-            "end": correction.positions[-1].tolist(),
-        },
-        "session": correction.session,
-    }
-    plans = [
-        {"start_ns": p.start_ns, "times": p.times.tolist(), "waypoints": p.waypoints.tolist()} for p in correction.plans
-    ]
-    return CorrectionsArtefact(pa.table(columns), facts, plans, [path])
-
-
-def _artefact_plan(raw: Any, joints: int, where: str) -> Plan:
-    try:
-        plan = Plan(
-            np.asarray(raw["waypoints"], dtype=np.float64),
-            np.asarray(raw["times"], dtype=np.float64),
-            int(raw["start_ns"]),
-        )
-    except (KeyError, TypeError, ValueError):
-        msg = f"{where}: a plan needs start_ns, times and waypoints"
-        raise ArtefactError(msg) from None
-    if plan.waypoints.shape != (len(plan.times), joints) or len(plan.times) < 2 or np.any(np.diff(plan.times) <= 0):
-        msg = f"{where}: a plan needs 2+ waypoints of {joints} joints at increasing times"
-        raise ArtefactError(msg)
-    return plan
-
-
-def read_corrections(path: Path) -> Correction:
-    """A corrections artefact read back as the :class:`Correction` it was made from (the tracked arm reduced
-    to its first and last configurations, which is what a push without a plan needs)."""
-    from ferlctl.artefacts import read_table
-
-    table, meta = read_table(path, "corrections", ("corrections", "plans"))
-    facts, raw_plans = meta["corrections"], meta["plans"]
-    if not isinstance(facts, dict) or facts.get("schema") != CORRECTIONS_SCHEMA or not isinstance(raw_plans, list):
-        msg = f"{path}: not a ferlctl corrections artefact"
-        raise ArtefactError(msg)
-    joints = [str(j) for j in facts.get("joints", [])]
-    missing = [c for c in ("push", "plan", "stamp_ns", "time_s", *joints) if c not in table.column_names]
-    if not joints or missing:
-        msg = f"{path}: the corrections table lacks column(s) {', '.join(missing) or 'of joints'}"
-        raise ArtefactError(msg)
-    plans = [_artefact_plan(p, len(joints), str(path)) for p in raw_plans]
-    push, owner = table["push"].to_numpy(), table["plan"].to_numpy()
-    times, stamps = table["time_s"].to_numpy(), table["stamp_ns"].to_numpy()
-    torques = np.stack([table[j].to_numpy() for j in joints], 1).astype(np.float64)
-    if len(push) == 0 or np.any(np.diff(push) < 0) or not np.isfinite(torques).all() or owner.max() >= len(plans):
-        msg = f"{path}: the corrections table holds no push, pushes out of order, unknown plans or non-finite torques"
-        raise ArtefactError(msg)
-    starts = np.flatnonzero(np.diff(push, prepend=-1))
-    pushes = [
-        Push(times[run], torques[run], int(stamps[run[0]]), plans[int(owner[run[0]])] if owner[run[0]] >= 0 else None)
-        for run in np.split(np.arange(len(push)), starts[1:])
-    ]
-    tracked = facts.get("tracked", {})
-    try:
-        ends = np.asarray([tracked["start"], tracked["end"]], dtype=np.float64).reshape(2, len(joints))
-        ends_ns = np.asarray([tracked["start_ns"], tracked["end_ns"]], dtype=np.int64)
-        baseline = np.asarray(facts["baseline"], dtype=np.float64).reshape(len(joints))
-        epsilon = np.asarray(facts["epsilon"], dtype=np.float64).reshape(len(joints))
-    except (KeyError, TypeError, ValueError):
-        msg = f"{path}: the corrections facts need the tracked start and end, the baseline and the thresholds"
-        raise ArtefactError(msg) from None
-    session = facts.get("session") if isinstance(facts.get("session"), dict) else {}
-    efforts = np.empty((0, len(joints)))
-    return Correction(path, joints, ends_ns, ends, efforts, baseline, plans, pushes, session or {}, epsilon)
-
-
-def is_corrections_artefact(path: Path) -> bool:
-    """Whether ``path`` is a Parquet file holding corrections facts (rather than a recording)."""
-    import pyarrow.parquet as pq
-
-    if not (path.is_file() and path.suffix == ".parquet"):
-        return False
-    try:
-        metadata = pq.read_schema(path).metadata or {}
-    except (OSError, pa.ArrowException):
-        return False
-    return b"ferlctl.corrections" in metadata
-
-
-def load_correction(path: Path, options: CorrectionOptions | None = None) -> Correction:
-    """A correction from a corrections artefact (``ingest`` of kind corrections) or straight from a recording."""
-    if path.suffix == ".parquet" and path.is_file():
-        if not is_corrections_artefact(path):
-            msg = f"{path}: a Parquet file but no corrections artefact (ingest the recording with `kind` corrections)"
-            raise ArtefactError(msg)
-        return read_corrections(path)
-    return read_correction(path, options)
-
-
-# ---- writing (the simulated person, tests) ---- #
-
-
-@dataclass
-class CorrectionSession:
-    """What to record: tracked positions and sensed torques (M, J) at ``times_ns`` (M,), the plans the
-    robot executed, JSON annotation events (time, dict) and provenance (MCAP metadata / rosbag2 custom data)."""
-
-    joints: list[str]
-    times_ns: np.ndarray
-    positions: np.ndarray
-    efforts: np.ndarray
-    plans: list[Plan]
-    events: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
-    provenance: dict[str, str] = field(default_factory=dict)
-
-
-def _messages(store: Typestore, session: CorrectionSession) -> list[tuple[int, str, str, Any]]:
-    """(time, topic, type, message) of the whole session in time order."""
-    types = store.types
-
-    def header(stamp: int) -> Any:
-        time = types["builtin_interfaces/msg/Time"](sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)
-        return types["std_msgs/msg/Header"](stamp=time, frame_id="")
-
-    def duration(seconds: float) -> Any:
-        ns = round(seconds * 1e9)
-        return types["builtin_interfaces/msg/Duration"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-    empty = np.empty(0)
-    out: list[tuple[int, str, str, Any]] = []
-    for plan in session.plans:
-        points = [
-            types["trajectory_msgs/msg/JointTrajectoryPoint"](
-                positions=q, velocities=empty, accelerations=empty, effort=empty, time_from_start=duration(t)
-            )
-            for q, t in zip(plan.waypoints.astype(np.float64), plan.times.tolist(), strict=True)
-        ]
-        message = types[TRAJECTORY](header=header(plan.start_ns), joint_names=list(session.joints), points=points)
-        out.append((plan.start_ns, PLAN_TOPIC, TRAJECTORY, message))
-    out += [(t, ANNOTATION_TOPIC, STRING, types[STRING](data=json.dumps(e))) for t, e in session.events]
-    for stamp, q, u in zip(session.times_ns.tolist(), session.positions, session.efforts, strict=True):
-        message = types[JOINT_STATE](
-            header=header(stamp),
-            name=list(session.joints),
-            position=q.astype(np.float64),
-            velocity=empty,
-            effort=u.astype(np.float64),
-        )
-        out.append((stamp, DEFAULT_TOPIC, JOINT_STATE, message))
-    return sorted(out, key=lambda m: (m[0], m[1] == DEFAULT_TOPIC))
-
-
-def write_correction(path: Path, session: CorrectionSession, fmt: Format = Format.mcap) -> None:
-    """Write a correction session as a ROS1 bag, a rosbag2 (mcap storage) directory or an MCAP file (CDR)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    messages = _messages(store, session)
-    topics = {topic: msgtype for _, topic, msgtype, _ in messages}
-    if fmt is Format.mcap:
-        _write_mcap(path, store, topics, messages, session.provenance)
-        return
-    if fmt is Format.ros1:
-        from rosbags.rosbag1 import Writer as Ros1Writer
-
-        with Ros1Writer(path) as writer:
-            connections = {t: writer.add_connection(t, m, typestore=store) for t, m in topics.items()}
-            for stamp, topic, msgtype, message in messages:
-                writer.write(connections[topic], stamp, store.serialize_ros1(message, msgtype))
-        return
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as bag:
-        for key, value in session.provenance.items():
-            bag.set_custom_data(f"ferlctl.{key}", value)
-        links = {t: bag.add_connection(t, m, typestore=store) for t, m in topics.items()}
-        for stamp, topic, msgtype, message in messages:
-            bag.write(links[topic], stamp, store.serialize_cdr(message, msgtype))
-
-
-def _write_mcap(
-    path: Path,
-    store: Typestore,
-    topics: dict[str, str],
-    messages: list[tuple[int, str, str, Any]],
-    provenance: dict[str, str],
-) -> None:
-    from mcap.writer import Writer
-
-    with path.open("wb") as handle:
-        writer = Writer(handle)
-        writer.start(profile="ros2", library="ferlctl")
-        channels: dict[str, int] = {}
-        for topic, msgtype in topics.items():
-            text, _ = store.generate_msgdef(msgtype, ros_version=2)
-            schema = writer.register_schema(msgtype, "ros2msg", text.encode())
-            channels[topic] = writer.register_channel(topic, "cdr", schema)
-        for seq, (stamp, topic, msgtype, message) in enumerate(messages):
-            data = bytes(store.serialize_cdr(message, msgtype))
-            writer.add_message(channels[topic], log_time=stamp, data=data, publish_time=stamp, sequence=seq)
-        if provenance:
-            writer.add_metadata("ferlctl", provenance)
-        writer.finish()  # type: ignore[no-untyped-call]

@@ -17,7 +17,7 @@ from ferlctl.vocabulary import Units
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from ferlctl.recordings.base import TopicData, TopicInfo
+    from ferlctl.recordings.recording import TopicData, TopicInfo
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 #: Driver message types known to carry joint angles in degrees, with their default fields.

@@ -6,9 +6,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ferlctl.errors import UsageError
-from ferlctl.recordings.writers import ANNOTATION_TOPIC
 from ferlctl.vocabulary import Format, Kind, Order, TimeBasis, Units
 
+#: Where recordings written here put the joint states, and the annotation events (JSON in std_msgs/String).
+DEFAULT_TOPIC = "/joint_states"
+ANNOTATION_TOPIC = "/ferl/annotations"
 #: Topic of the plans a robot executes during a correction session (JointTrajectory).
 PLAN_TOPIC = "/ferl/plan"
 #: The authors' per-joint interaction thresholds (N m), ``INTERACTION_TORQUE_EPSILON``.

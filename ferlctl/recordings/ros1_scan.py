@@ -1,7 +1,7 @@
-"""The ROS1 back-end: a bag's index, then its chunks one by one, so damage stays in one chunk.
+"""Our ROS1 bag scanner, for damage and salvage: a bag's index, then its chunks one by one.
 
-rosbags' bag reader parses the whole index and every chunk header before yielding a message, so
-one bad byte anywhere makes the bag unreadable and its errors carry no byte offset. Here the index
+rosbags' bag reader (``ros1``) parses the whole index and every chunk header before yielding a
+message, so one bad byte anywhere makes the bag unreadable and its errors carry no byte offset. Here the index
 (written last) gives the chunks' positions and message counts; every chunk is read on its own
 (plain, bz2 or lz4) and checked against those counts. A bag without a readable index is walked
 record by record up to the damage (salvage only).
@@ -17,16 +17,8 @@ from typing import TYPE_CHECKING
 
 from ferlctl.errors import RecordingError
 from ferlctl.progress import SILENT
-from ferlctl.recordings.base import (
-    BrokenRecordError,
-    Collector,
-    Readout,
-    Recording,
-    TopicInfo,
-    register_schema,
-    standard_typestore,
-)
-from ferlctl.recordings.containers import ROS1_MAGIC
+from ferlctl.recordings.recording import BrokenRecordError, Collector, Readout, Recording, TopicInfo
+from ferlctl.recordings.typestore import register_schema, standard_typestore
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
@@ -34,6 +26,7 @@ if TYPE_CHECKING:
 
     from ferlctl.progress import Progress
 
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _MESSAGE, _BAG_HEADER, _INDEX_DATA, _CHUNK, _CHUNK_INFO, _CONNECTION = 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
 
 

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ferlctl.errors import RecordingError, UsageError
-from ferlctl.recordings.base import EARLIEST, LATEST
+from ferlctl.recordings.recording import EARLIEST, LATEST
 from ferlctl.scene import Objects, parse_objects
 from ferlctl.vocabulary import Order
 
@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
-    from ferlctl.recordings.base import Loss
+    from ferlctl.recordings.recording import Loss
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""Reward artefacts (REWARD.json terms, their differentiable cost) and learning from corrections; IRL to come."""
+"""Reward artefacts (REWARD.json terms), the differentiable cost they make for the planner, and learning them
+from corrections and demonstrations (deep MaxEnt IRL, weights)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ __all__ = [
     "Deformation",
     "FeatureSums",
     "Gradient",
+    "PushBelief",
     "Reward",
     "RewardCost",
     "Rule",
@@ -22,10 +24,13 @@ __all__ = [
     "correct",
     "correct_recording",
     "expand",
+    "initial_reward",
     "make_reward",
     "make_term",
     "read_reward",
+    "reward_planner",
     "simplex_grid",
+    "true_reward",
     "update_weights",
     "write_reward",
 ]
@@ -33,15 +38,19 @@ __getattr__ = lazy(
     __name__,
     {
         "Reward": "terms",
-        "RewardCost": "terms",
+        "RewardCost": "cost",
         "Term": "terms",
-        "build_cost": "terms",
+        "build_cost": "cost",
+        "reward_planner": "cost",
+        "initial_reward": "tasks",
+        "true_reward": "tasks",
         "make_reward": "terms",
         "make_term": "terms",
         "read_reward": "terms",
         "write_reward": "terms",
         "CorrectOptions": "correct",
-        "Step": "correct",
+        "Step": "steps",
+        "PushBelief": "steps",
         "correct": "correct",
         "correct_recording": "correct",
         "expand": "correct",

@@ -6,6 +6,8 @@ push's first torque sample (the authors'); below the threshold for every feature
 unexplained. With a learned feature to add (``expand``) it joins at theta = 0 and the same push is
 applied again, now with the new feature (Algorithm 1). Every torque sample then updates theta
 against the same pre-push trajectory, and the robot replans once, from the previous plan's knots.
+Over a recording the robot's cost is built once and only its theta changes (and the expansion's term
+joins it), so no feature is loaded twice; the person's reward is one scorer for every push.
 """
 
 from __future__ import annotations
@@ -18,18 +20,25 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.planning.optimizer import Planner, PlanResult, Problem, Solver
+from ferlctl.planning.problem import Problem, Solver
 from ferlctl.recordings.corrections import no_push
-from ferlctl.reward.beliefs import BeliefGrid, PushBelief, push_belief
-from ferlctl.reward.confidence import LAMBDA, THRESHOLD, Confidence, Gradient, confidence
+from ferlctl.reward.beliefs import BeliefGrid, push_belief
+from ferlctl.reward.confidence import LAMBDA, THRESHOLD, Gradient, confidence
 from ferlctl.reward.corrections import STEP, Deformation, FeatureSums, Rule, feature_change, knots_of, update_weights
-from ferlctl.reward.terms import Reward, make_reward, make_term
+from ferlctl.reward.cost import reward_planner
+from ferlctl.reward.steps import Step
+from ferlctl.reward.terms import make_reward, make_term
 
 if TYPE_CHECKING:
     from pathlib import Path
 
     from ferlctl.kinematics.model import RobotModel
+    from ferlctl.planning.optimizer import Planner
     from ferlctl.recordings.corrections import Correction, Push
+    from ferlctl.reward.confidence import Confidence
+    from ferlctl.reward.cost import RewardCost
+    from ferlctl.reward.steps import PushBelief
+    from ferlctl.reward.terms import Reward
     from ferlctl.scene import Objects
 
 
@@ -47,34 +56,6 @@ class CorrectOptions:
     solver: Solver = field(default_factory=Solver)
     problem: Problem = field(default_factory=Problem)
     belief: BeliefGrid | None = None
-
-
-@dataclass
-class Step:
-    """What one push did: weights before/after, dPhi per sample (S, K), beta-hat, the trajectories, and with a
-    ground truth the person's cost of the executed and the replanned trajectory twice: as the authors'
-    ``featurize`` sum (``ground_truth_*``, the statistic the update uses) and as the planning objective the
-    robot would minimise under the person's reward (``objective_*``: efficiency and segment-weighted features)."""
-
-    reward: Reward
-    before: dict[str, float]
-    after: dict[str, float]
-    names: list[str]
-    change: np.ndarray
-    confidence: Confidence
-    expanded: str | None
-    executed: np.ndarray
-    replanned: PlanResult
-    ground_truth_before: float | None
-    ground_truth_after: float | None
-    objective_before: float | None
-    objective_after: float | None
-    beliefs: list[PushBelief] = field(default_factory=list)  # the robot's features, then after an expansion
-
-    @property
-    def explained(self) -> bool:
-        """Whether the features before any expansion explained the push."""
-        return self.confidence.explained
 
 
 def expand(reward: Reward, feature: str | Path, *, name: str | None = None) -> Reward:
@@ -112,11 +93,58 @@ def correct(
 ) -> Step:
     """Apply one push to ``reward``: beta-hat, optional expansion by ``feature`` when unexplained, the
     per-sample update, and a replan seeded with the executed plan; scored on ``ground_truth`` if given."""
-    options = options or CorrectOptions()
+    _check_push(push)
+    corrector = Corrector(reward, objects, options, model=model, ground_truth=ground_truth)
+    return corrector(reward, push, feature=feature, executed=executed)
+
+
+def _check_push(push: Push) -> None:
     if len(push.times) == 0:
         msg = "the push holds no torque samples"
         raise UsageError(msg)
-    planner = Planner(reward, objects, model=model, problem=options.problem, dtype=torch.float64)
+
+
+class Corrector:
+    """The robot's planner (float64) and the person's scorer, built once for many pushes: the planner's cost
+    follows the reward of each push (its theta, and the expansion's term), nothing is rebuilt or reloaded."""
+
+    def __init__(
+        self,
+        reward: Reward,
+        objects: Objects,
+        options: CorrectOptions | None = None,
+        *,
+        model: RobotModel | None = None,
+        ground_truth: Reward | None = None,
+    ) -> None:
+        self.options = options or CorrectOptions()
+        problem = self.options.problem
+        self.planner = reward_planner(reward, objects, model=model, problem=problem, dtype=torch.float64)
+        self.scorer = (
+            None
+            if ground_truth is None
+            else reward_planner(ground_truth, objects, model=self.planner.model, problem=problem, dtype=torch.float64)
+        )
+
+    def __call__(
+        self, reward: Reward, push: Push, *, feature: str | Path | None = None, executed: np.ndarray | None = None
+    ) -> Step:
+        """One push applied to ``reward`` (see :func:`correct`); the planner's cost then holds the updated reward."""
+        return _apply(self.planner, self.scorer, reward, push, self.options, feature, executed)
+
+
+def _apply(
+    planner: Planner[RewardCost],
+    scorer: Planner[RewardCost] | None,
+    reward: Reward,
+    push: Push,
+    options: CorrectOptions,
+    feature: str | Path | None,
+    executed: np.ndarray | None,
+) -> Step:
+    """One push under ``planner``, whose cost takes ``reward``'s theta (its expansion and update after)."""
+    _check_push(push)
+    planner.cost.update(reward)
     tau = executed if executed is not None else executed_trajectory(push, options.problem)
     if tau.shape != (options.problem.waypoints, planner.joints):
         msg = f"executed trajectory of shape {tau.shape}; expected ({options.problem.waypoints}, {planner.joints})"
@@ -124,10 +152,11 @@ def correct(
     waypoints = torch.as_tensor(tau, dtype=torch.float64)
     rows = torch.as_tensor(options.deformation.rows(push.times, options.problem.timestep, len(tau)))
     torques = torch.as_tensor(push.torques, dtype=torch.float64)
+    sums = FeatureSums(planner)  # reads the cost's terms at each call: the expansion shows at once
 
-    def judge(judged: Planner) -> Confidence:
+    def judge() -> Confidence:
         return confidence(
-            FeatureSums(judged),
+            sums,
             waypoints,
             rows[0],
             torques[0],
@@ -136,28 +165,27 @@ def correct(
             gradient=options.gradient,
         )
 
-    def compare(judged: Planner, verdict: Confidence, grid: BeliefGrid) -> PushBelief:
-        return push_belief(judged, waypoints, rows[0], torques[0], verdict, grid)
+    def compare(verdict: Confidence, grid: BeliefGrid) -> PushBelief:
+        return push_belief(planner, waypoints, rows[0], torques[0], verdict, grid)
 
-    verdict = judge(planner)
-    beliefs = [] if options.belief is None else [compare(planner, verdict, options.belief)]
+    verdict = judge()
+    beliefs = [] if options.belief is None else [compare(verdict, options.belief)]
     expanded = None
     if feature is not None and not verdict.explained:
         reward = expand(reward, feature)
         expanded = reward.terms[-1].name
-        planner = Planner(reward, objects, model=model, problem=options.problem, dtype=torch.float64)
+        planner.cost.update(reward)  # only the new feature is loaded
         if options.belief is not None:
-            beliefs.append(compare(planner, judge(planner), options.belief))
-    sums = FeatureSums(planner)
+            beliefs.append(compare(judge(), options.belief))
+    names = sums.names
     change = feature_change(sums, waypoints, rows, torques).numpy()
     before = np.asarray([t.weight for t in reward.terms])
     updated = with_weights(reward, update_weights(before, change, options.rule, options.step))
-    replanner = Planner(updated, objects, model=planner.model, problem=options.problem, dtype=torch.float64)
+    planner.cost.update(updated)
     seed = knots_of(tau, options.problem.times(), options.problem.knots)[None]
-    replanned = replanner.plan(tau[None, 0], tau[None, -1], options.solver, seed=seed)
+    replanned = planner.plan(tau[None, 0], tau[None, -1], options.solver, seed=seed)
     scores: list[float | None] = [None] * 4
-    if ground_truth is not None:
-        scorer = Planner(ground_truth, objects, model=planner.model, problem=options.problem, dtype=torch.float64)
+    if scorer is not None:
         total = scorer.score(np.stack([tau, replanned.waypoints[0]])).total
         knots = torch.as_tensor(np.concatenate([seed, replanned.knots]), dtype=torch.float64)
         with torch.no_grad():
@@ -168,7 +196,7 @@ def correct(
         updated,
         reward.weights(),
         updated.weights(),
-        list(sums.names),
+        names,
         change,
         verdict,
         expanded,
@@ -192,11 +220,12 @@ def correct_recording(
     feature: str | Path | None = None,
     ground_truth: Reward | None = None,
 ) -> list[Step]:
-    """Every push of a recording in order; a push without a recorded plan deforms the previous replan
-    (the first one: a plan from the tracked start to the tracked end under ``reward``)."""
-    options = options or CorrectOptions()
+    """Every push of a recording in order, under one planner whose cost follows the reward; a push without a
+    recorded plan deforms the previous replan (the first one: a plan from the tracked start to the tracked
+    end under ``reward``)."""
     if not correction.pushes:
         raise no_push(correction.path)
+    corrector = Corrector(reward, objects, options, model=model, ground_truth=ground_truth)
     steps: list[Step] = []
     previous: np.ndarray | None = None
     pending = feature  # added once, at the first unexplained push
@@ -204,12 +233,10 @@ def correct_recording(
         executed = None
         if push.plan is None:
             if previous is None:
-                first = Planner(reward, objects, model=model, problem=options.problem, dtype=torch.float64)
-                previous = first.plan(correction.positions[None, 0], correction.positions[None, -1]).waypoints[0]
+                ends = correction.positions[None, 0], correction.positions[None, -1]
+                previous = corrector.planner.plan(*ends).waypoints[0]
             executed = previous
-        step = correct(
-            reward, objects, push, options, model=model, feature=pending, executed=executed, ground_truth=ground_truth
-        )
+        step = corrector(reward, push, feature=pending, executed=executed)
         steps.append(step)
         pending = None if step.expanded else pending
         reward, previous = step.reward, step.replanned.waypoints[0]

@@ -23,10 +23,10 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.reward.terms import EFFICIENCY
 
 if TYPE_CHECKING:
     from ferlctl.planning.optimizer import Planner
+    from ferlctl.reward.cost import RewardCost
 
 ALPHA = -0.01
 WIDTH = 5
@@ -86,28 +86,31 @@ def deform(waypoints: torch.Tensor, rows: torch.Tensor, torques: torch.Tensor) -
 
 
 class FeatureSums:
-    """Phi of trajectories under a planner's reward: (..., N, J) waypoints -> (..., K) in reward term order,
-    differentiable in the waypoints (the authors' ``featurize`` summed over waypoints 1..N-1)."""
+    """Phi of trajectories under a planner's reward cost: (..., N, J) waypoints -> (..., K) in reward term
+    order, differentiable in the waypoints (the authors' ``featurize`` summed over waypoints 1..N-1). The
+    terms and ranges are read from the cost at each call, so a cost's update shows at once."""
 
-    def __init__(self, planner: Planner) -> None:
+    def __init__(self, planner: Planner[RewardCost]) -> None:
         self.planner = planner
-        self.names = list(planner.term_names)
-        cost = planner.cost
-        computed = cost.state_names + cost.path_names
-        self._order = [computed.index(name) for name in self.names]
-        self._path_scales = torch.tensor(
-            [1.0 / t.range for t in planner.reward.terms if t.kind == EFFICIENCY], dtype=planner.dtype
-        )
+
+    @property
+    def names(self) -> list[str]:
+        """The terms, in reward order."""
+        return list(self.planner.cost.names)
 
     def __call__(self, waypoints: torch.Tensor) -> torch.Tensor:
         """(..., K) feature sums."""
+        cost = self.planner.cost
+        names = cost.names
+        computed = cost.state_names + cost.path_names
         lead, (n, j) = waypoints.shape[:-2], waypoints.shape[-2:]
         flat = waypoints.reshape(-1, n, j).to(self.planner.dtype)
         states = self.planner.builder(flat[:, 1:].reshape(-1, j), self.planner.objects)
-        state = self.planner.cost.features(states).reshape(len(flat), n - 1, -1).sum(1)
+        state = cost.features(states).reshape(len(flat), n - 1, -1).sum(1)
         steps = flat[:, 1:] - flat[:, :-1]
-        path = (steps * steps).sum((1, 2)).unsqueeze(1) * self._path_scales
-        return torch.cat([state, path], 1)[:, self._order].reshape(*lead, len(self.names))
+        path = (steps * steps).sum((1, 2)).unsqueeze(1) * cost.path_scales.to(self.planner.dtype)
+        order = [computed.index(name) for name in names]
+        return torch.cat([state, path], 1)[:, order].reshape(*lead, len(names))
 
 
 def feature_change(

@@ -1,9 +1,4 @@
-"""Deep maximum-entropy IRL (the paper's ME-IRL baseline, Sec. 4 and App. "ME-IRL Training Details").
-
-The cost network reads the 27-D ``positions`` columns (7 frame xyz + 2 object xyz): 2 hidden layers of 128
-units with leaky ReLU (also on the scalar output, as the authors' ``ReLuNet``), Xavier-normal weights with
-the leaky-ReLU gain and zero biases; that scalar and the k known features (range-normalised) go through
-one ``Linear(1 + k, 1)`` (PyTorch's default init) and a softplus: the cost C(s) >= 0, reward -C.
+"""Deep maximum-entropy IRL (the paper's ME-IRL baseline, Sec. 4 and App. "ME-IRL Training Details"): the loop.
 
 Training: per iteration, plan the induced trajectories of every demonstration's start-goal pair under the
 current cost (batched); then, in shuffled pair order, one Adam step per pair on
@@ -11,15 +6,12 @@ current cost (batched); then, in shuffled pair order, one Adam step per pair on
 paper's mean reward gradient over demonstrations minus over induced trajectories. The authors use one
 induced sample (the planner's optimum), 50 iterations, lr 1e-3, weight decay 1e-3. After training the
 min-max of the cost over the demonstration states is recorded (their ``update_normalizer``); the planner
-and the artefact use the unnormalised cost, as the authors' (``norm=False``).
-
-An IRL folder holds ``irl.json`` (columns, known features, architecture, normaliser, provenance) and
-``weights.safetensors``; a REWARD.json term of kind ``irl`` (weight 1, range 1) points at it.
+and the artefact use the unnormalised cost, as the authors' (``norm=False``). The network and its folder
+are :mod:`ferlctl.reward.irl_network`; the planner is handed the networks as a grouped cost.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -28,167 +20,29 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from ferlctl.artefacts import atomic_directory, read_json, write_json
-from ferlctl.errors import ArtefactError, UsageError
-from ferlctl.features.network import NEGATIVE_SLOPE
+from ferlctl.artefacts import atomic_directory
+from ferlctl.errors import UsageError
 from ferlctl.kinematics.layout import RawStateBuilder
-from ferlctl.planning.optimizer import Planner, Solver, straight_line
+from ferlctl.planning.problem import Solver, straight_line
 from ferlctl.progress import SILENT
-from ferlctl.reward.terms import REWARD_FILE, Term, build_cost, make_reward, make_term, write_reward
+from ferlctl.reward.cost import reward_planner
+from ferlctl.reward.irl_network import IrlCost, IrlNetwork, known_terms, write_irl
+from ferlctl.reward.terms import REWARD_FILE, Term, make_reward, write_reward
 from ferlctl.seeding import Stream, rng
 from ferlctl.vocabulary import Sampling
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
-    from ferlctl.kinematics.layout import StateLayout
     from ferlctl.kinematics.model import RobotModel
+    from ferlctl.planning.optimizer import Planner
     from ferlctl.progress import Progress
+    from ferlctl.reward.cost import RewardCost
     from ferlctl.reward.demos import Demos
     from ferlctl.scene import Objects
 
-IRL_SCHEMA = "ferlctl.irl"
-IRL_FILE = "irl.json"
-IRL_WEIGHTS = "weights.safetensors"
+#: The name of the ``irl`` term of the rewards the loop writes, and of their IRL folder.
 IRL_TERM = "irl"
-
-
-def parameter_shapes(inputs: int, known: int, layers: int, units: int) -> list[tuple[int, int]]:
-    """Shapes of [W1 (in, out), b1 (1, out), ..., W (1 + known, 1), b (1, 1)]: MLP to one unit, then the combiner."""
-    widths = [inputs] + [units] * layers + [1]
-    mlp = [shape for pair in itertools.pairwise(widths) for shape in (pair, (1, pair[1]))]
-    return [*mlp, (1 + known, 1), (1, 1)]
-
-
-def is_irl_dir(path: Path) -> bool:
-    """Whether ``path`` is an IRL folder (has irl.json)."""
-    return (Path(path) / IRL_FILE).is_file()
-
-
-def known_terms(known: Sequence[str]) -> list[Term]:
-    """Ground-truth terms (weight 1, the authors' ranges) for the known features an IRL cost combines."""
-    terms = [make_term(name, 1.0) for name in known]
-    odd = [t.name for t in terms if t.kind != "ground_truth"]
-    if odd:
-        msg = f"known feature(s) {', '.join(odd)}: an IRL cost combines ground-truth features only"
-        raise UsageError(msg, parameter="known", value=list(known))
-    if len({t.name for t in terms}) != len(terms):
-        raise UsageError("a known feature may be named once", parameter="known", value=list(known))
-    return terms
-
-
-class IrlNetwork(torch.nn.Module):
-    """The cost network: MLP on ``columns`` -> scalar, combined with the known features -> softplus."""
-
-    def __init__(self, columns: list[str], known: list[Term], params: list[torch.Tensor]) -> None:
-        super().__init__()
-        self.columns = list(columns)
-        self.known = list(known)
-        self.params = torch.nn.ParameterList([torch.nn.Parameter(p.clone()) for p in params])
-
-    @classmethod
-    def initial(
-        cls, columns: list[str], known: list[Term], *, layers: int, units: int, seed: int, dtype: torch.dtype
-    ) -> IrlNetwork:
-        """A fresh network: Xavier-normal (leaky-ReLU gain) MLP weights, zero biases, default-init combiner."""
-        generator = torch.Generator().manual_seed(seed)
-        gain = torch.nn.init.calculate_gain("leaky_relu", NEGATIVE_SLOPE)
-        shapes = parameter_shapes(len(columns), len(known), layers, units)
-        params: list[torch.Tensor] = []
-        for fan_in, fan_out in shapes[:-2:2]:
-            std = gain * math.sqrt(2.0 / (fan_in + fan_out))
-            params += [torch.randn(fan_in, fan_out, generator=generator, dtype=torch.float64) * std]
-            params += [torch.zeros(1, fan_out, dtype=torch.float64)]
-        bound = 1.0 / math.sqrt(1 + len(known))  # torch.nn.Linear's default init, as the authors' combiner
-        for shape in shapes[-2:]:
-            params += [(torch.rand(*shape, generator=generator, dtype=torch.float64) * 2 - 1) * bound]
-        return cls(columns, known, [p.to(dtype) for p in params])
-
-    def forward(self, x: torch.Tensor, known: torch.Tensor) -> torch.Tensor:
-        """(B,) cost of inputs (B, d) and range-normalised known features (B, k)."""
-        hidden = x
-        for layer in range(len(self.params) // 2 - 1):
-            hidden = torch.nn.functional.leaky_relu(
-                hidden @ self.params[2 * layer] + self.params[2 * layer + 1], NEGATIVE_SLOPE
-            )
-        combined = torch.cat([hidden, known.to(hidden.dtype)], 1) @ self.params[-2] + self.params[-1]
-        return torch.nn.functional.softplus(combined).squeeze(1)
-
-
-class IrlCost(torch.nn.Module):
-    """An IRL network on the raw states of one layout: states (B, D) -> cost (B,); checks columns and objects."""
-
-    def __init__(self, network: IrlNetwork, layout: StateLayout, *, dtype: torch.dtype = torch.float32) -> None:
-        super().__init__()
-        missing = [c for c in network.columns if c not in layout.columns]
-        if missing:
-            msg = (
-                f"the IRL cost reads column(s) {', '.join(missing[:3])}, which the scene's raw state lacks "
-                f"(objects: {', '.join(layout.objects) or 'none'})"
-            )
-            raise ArtefactError(msg)
-        self.network = network.to(dtype)
-        self.index: torch.Tensor
-        self.register_buffer("index", torch.tensor([layout.columns.index(c) for c in network.columns]))
-        self.known = build_cost(make_reward(network.known), layout, dtype=dtype) if network.known else None
-
-    def forward(self, states: torch.Tensor) -> torch.Tensor:
-        """(B,) cost."""
-        known = self.known.features(states) if self.known is not None else states.new_zeros(len(states), 0)
-        cost: torch.Tensor = self.network(states.index_select(1, self.index).to(self.network.params[0].dtype), known)
-        return cost
-
-
-def _known_json(term: Term) -> dict[str, Any]:
-    return {"feature": term.feature, "range": term.range}
-
-
-def write_irl(folder: Path, network: IrlNetwork, normaliser: tuple[float, float], record: dict[str, Any]) -> None:
-    """An IRL folder: irl.json and weights.safetensors (``p0`` .. ``pN``)."""
-    from safetensors.torch import save_file
-
-    folder.mkdir(parents=True, exist_ok=True)
-    save_file({f"p{i}": p.detach().contiguous() for i, p in enumerate(network.params)}, str(folder / IRL_WEIGHTS))
-    units = int(network.params[0].shape[1])
-    document = {
-        "schema": IRL_SCHEMA,
-        "schema_version": 1,
-        "columns": network.columns,
-        "known": [_known_json(t) for t in network.known],
-        "architecture": {"inputs": len(network.columns), "layers": len(network.params) // 2 - 2, "units": units},
-        "cost": "softplus(Linear(1+k,1)(cat(leaky_relu(MLP(columns)), known / range)))",
-        "normaliser": {"min": normaliser[0], "max": normaliser[1], "over": "demonstration states"},
-        "provenance": record,
-    }
-    write_json(folder / IRL_FILE, document)
-
-
-def load_irl(folder: Path) -> IrlNetwork:
-    """Read an IRL folder, weights checked against irl.json (never unpickles)."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
-    document = read_json(Path(folder) / IRL_FILE, "IRL cost")
-    try:
-        if document.get("schema") != IRL_SCHEMA:
-            raise TypeError(document.get("schema"))
-        columns = [str(c) for c in document["columns"]]
-        known = [make_term(str(k["feature"]), 1.0, range_=float(k["range"])) for k in document["known"]]
-        layers, units = int(document["architecture"]["layers"]), int(document["architecture"]["units"])
-    except (KeyError, TypeError, ValueError) as err:
-        msg = f"{folder}: not a valid IRL cost ({type(err).__name__}: {err})"
-        raise ArtefactError(msg) from None
-    try:
-        tensors = load_file(str(Path(folder) / IRL_WEIGHTS))
-    except (SafetensorError, OSError, ValueError) as err:
-        msg = f"{folder}: unreadable IRL weights ({err})"
-        raise ArtefactError(msg) from None
-    expected = parameter_shapes(len(columns), len(known), layers, units)
-    params = [tensors[f"p{i}"] for i in range(len(expected)) if f"p{i}" in tensors]
-    if len(tensors) != len(expected) or [tuple(p.shape) for p in params] != expected:
-        msg = f"{folder}: weights do not match the architecture in {IRL_FILE}"
-        raise ArtefactError(msg)
-    return IrlNetwork(columns, known, params)
 
 
 @dataclass(frozen=True)
@@ -240,7 +94,7 @@ class GroupedCost(torch.nn.Module):
 
 
 def induced(
-    planner: Planner, runs: Sequence[Run], options: MaxEntOptions, generators: Sequence[np.random.Generator]
+    planner: Planner[RewardCost], runs: Sequence[Run], options: MaxEntOptions, generators: Sequence[np.random.Generator]
 ) -> list[np.ndarray]:
     """Per run, (P, S, N, J) trajectories induced by the planner's current cost, S = ``options.samples``
     per pair; every run's pairs are planned in one batch (run r under member r of the grouped cost)."""
@@ -294,7 +148,7 @@ def shared_objects(runs: Sequence[Run]) -> Objects:
 
 
 def maxent_loop(
-    planner: Planner,
+    planner: Planner[RewardCost],
     runs: Sequence[Run],
     options: MaxEntOptions,
     update: Callable[[int, int, torch.Tensor], float],
@@ -404,7 +258,7 @@ def deep_maxent_irl_runs(
         for run in runs
     ]
     term = Term(IRL_TERM, "irl", 1.0, 1.0)
-    planner = Planner(
+    planner = reward_planner(
         make_reward([term]), objects, model=model, modules={IRL_TERM: GroupedCost(costs)}, members=len(runs)
     )
     demo_states = [states_of(builder, objects, run.demos.waypoints, planner.dtype) for run in runs]
@@ -436,7 +290,8 @@ def write_irl_rewards(directory: Path, results: Sequence[IrlResult], record: dic
             write_irl(folder / IRL_TERM, result.network, result.normaliser, {**record, "demos": result.demos})
             own = {**record, "seed": result.seed, "demos": result.demos}
             reward = make_reward([Term(IRL_TERM, "irl", 1.0, 1.0, path=folder / IRL_TERM)], own)
-            for entry in reward.provenance["inputs"]:  # name the folder where it will be, not the staging one
-                entry["path"] = str(directory / folders[result.seed] / IRL_TERM)
+            final = str(directory / folders[result.seed] / IRL_TERM)  # where it will be, not the staging folder
+            for entry in [*reward.provenance["inputs"], *reward.provenance["parameters"]["terms"]]:
+                entry["path"] = final
             write_reward(folder / REWARD_FILE, reward)
     return [directory / folders[r.seed] / REWARD_FILE for r in results]

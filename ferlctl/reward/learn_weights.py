@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.planning.optimizer import Planner
 from ferlctl.progress import SILENT
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.irl import MaxEntOptions, Run, maxent_loop, shared_objects, states_of
 from ferlctl.reward.terms import EFFICIENCY, Reward, make_reward, make_term
 
@@ -85,7 +85,7 @@ def learn_weights_runs(
     if not terms or any(t.kind == EFFICIENCY for t in terms):
         raise UsageError("name state features (not efficiency) to weigh", parameter="features", value=list(features))
     objects = shared_objects(runs)
-    planner = Planner(make_reward(terms), objects, model=model, members=len(runs))
+    planner = reward_planner(make_reward(terms), objects, model=model, members=len(runs))
     thetas = [torch.nn.Parameter(planner.cost.state_weights.clone()) for _ in runs]
     optimisers = [torch.optim.Adam([theta], lr=options.lr) for theta in thetas]
     demo_sums = []

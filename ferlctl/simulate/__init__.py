@@ -5,7 +5,6 @@ from __future__ import annotations
 from ferlctl._lazy import lazy
 
 __all__ = [
-    "TASKS",
     "PusherStyle",
     "TeacherStyle",
     "simulate_corrections",
@@ -20,7 +19,6 @@ __getattr__ = lazy(
         "TeacherStyle": "traces",
         "simulate_recording": "traces",
         "simulate_traces": "traces",
-        "TASKS": "corrections",
         "PusherStyle": "corrections",
         "simulate_corrections": "corrections",
         "simulate_push": "corrections",

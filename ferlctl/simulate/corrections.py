@@ -35,46 +35,27 @@ import numpy as np
 import torch
 
 from ferlctl.errors import UsageError
-from ferlctl.planning.optimizer import Planner, Problem
+from ferlctl.planning.optimizer import Planner
 from ferlctl.planning.pairs import ee_positions, generate_pairs
-from ferlctl.recordings.corrections import (
-    AUTHORS_BASELINE,
-    AUTHORS_EPSILON,
-    SESSION_EVENT,
-    CorrectionSession,
-    Plan,
-    write_correction,
-)
+from ferlctl.recordings.corrections import AUTHORS_BASELINE, AUTHORS_EPSILON, SESSION_EVENT, Plan
+from ferlctl.recordings.writers import CorrectionSession, write_correction
 from ferlctl.reward.corrections import Deformation, FeatureSums, deform
-from ferlctl.reward.terms import Reward, make_reward, make_term
+from ferlctl.reward.cost import reward_planner
+from ferlctl.reward.tasks import initial_reward, true_reward
+from ferlctl.reward.terms import make_reward, make_term
 from ferlctl.seeding import Stream, rng
+from ferlctl.tasks import paper_task
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
-    from ferlctl.reward.correct import CorrectOptions, Step
+    from ferlctl.planning.problem import Problem
+    from ferlctl.reward.correct import CorrectOptions
+    from ferlctl.reward.cost import RewardCost
+    from ferlctl.reward.steps import Step
+    from ferlctl.reward.terms import Reward
     from ferlctl.scene import Objects, Scene
-
-
-@dataclass(frozen=True)
-class Task:
-    """A paper task: the known and the unknown feature besides coffee; true theta (0, 10, 10)."""
-
-    number: int
-    known: str
-    unknown: str
-
-    def initial(self) -> Reward:
-        """The robot's reward before corrections: coffee 0 and the known feature at its true 10."""
-        return make_reward([make_term("coffee", 0.0), make_term(self.known, 10.0)], {"task": self.number})
-
-    def ground_truth(self) -> Reward:
-        """The person's reward: coffee 0, known 10, unknown 10."""
-        terms = [make_term("coffee", 0.0), make_term(self.known, 10.0), make_term(self.unknown, 10.0)]
-        return make_reward(terms, {"task": self.number})
-
-
-TASKS = {1: Task(1, "table", "laptop"), 2: Task(2, "laptop", "table"), 3: Task(3, "table", "proxemics")}
+    from ferlctl.tasks import Task
 
 
 @dataclass(frozen=True)
@@ -105,7 +86,7 @@ class SimulatedPush:
 
 
 def choose_push(
-    ground_truth: Planner,
+    ground_truth: Planner[RewardCost],
     waypoints: np.ndarray,
     style: PusherStyle,
     deformation: Deformation,
@@ -123,8 +104,8 @@ def choose_push(
     rows = torch.as_tensor(deformation.rows(candidates + span, problem.timestep, len(waypoints)))
     sums = FeatureSums(ground_truth)
     own = robot or {}
-    truth = torch.tensor([t.weight for t in ground_truth.reward.terms], dtype=torch.float64)
-    weights = truth - torch.tensor([own.get(t.name, 0.0) for t in ground_truth.reward.terms], dtype=torch.float64)
+    truth = torch.tensor([t.weight for t in ground_truth.cost.terms], dtype=torch.float64)
+    weights = truth - torch.tensor([own.get(t.name, 0.0) for t in ground_truth.cost.terms], dtype=torch.float64)
     u = torch.zeros(len(candidates), len(waypoints[0]), dtype=torch.float64, requires_grad=True)
     phi = sums(deform(torch.as_tensor(waypoints), rows, u))
     each = torch.stack([torch.autograd.grad(phi[:, k].sum(), u, retain_graph=True)[0] for k in range(len(weights))], 1)
@@ -223,7 +204,7 @@ def _push(
     record: dict[str, str],
     robot: Mapping[str, float] | None,
 ) -> SimulatedPush | None:
-    planner = Planner(ground_truth, objects, model=model, dtype=torch.float64)
+    planner = reward_planner(ground_truth, objects, model=model, dtype=torch.float64)
     chosen = choose_push(planner, plan, style, Deformation(), generator, robot)
     if chosen is None:
         return None
@@ -242,8 +223,8 @@ def worst_plans(
     if not 1 <= count <= candidates:
         raise UsageError(f"between 1 and {candidates} corrections", parameter="count", value=count)
     pairs = generate_pairs(model, candidates, seed=seed)
-    plans = Planner(task.initial(), objects, model=model).plan(pairs.starts, pairs.goals).waypoints
-    unknown = Planner(make_reward([make_term(task.unknown, 1.0)]), objects, model=model, dtype=torch.float64)
+    plans = reward_planner(initial_reward(task), objects, model=model).plan(pairs.starts, pairs.goals).waypoints
+    unknown = reward_planner(make_reward([make_term(task.unknown, 1.0)]), objects, model=model, dtype=torch.float64)
     badness = unknown.score(plans).total
     chosen: np.ndarray = plans[np.argsort(-badness, kind="stable")[:count]]
     return chosen
@@ -264,10 +245,8 @@ def simulate_corrections(
     on the plans of the initial reward that the unknown feature dislikes most."""
     from ferlctl import __version__
 
-    if task not in TASKS:
-        raise UsageError(f"the paper's tasks are {', '.join(map(str, TASKS))}", parameter="task", value=task)
+    chosen = paper_task(task)
     style = style or PusherStyle()
-    chosen = TASKS[task]
     plans = worst_plans(model, scene.objects, chosen, count, seed=seed, candidates=max(style.candidates, count))
     output.mkdir(parents=True, exist_ok=True)
     suffix = {Format.mcap: ".mcap", Format.ros1: ".bag", Format.ros2: ""}[fmt]
@@ -280,7 +259,7 @@ def simulate_corrections(
         "scene": scene.source or "",
     }
     generator = rng(seed, Stream.pushes)
-    truth, robot = chosen.ground_truth(), chosen.initial().weights()
+    truth, robot = true_reward(chosen), initial_reward(chosen).weights()
     pushes = []
     for i, plan in enumerate(plans):
         path = output / f"correction-{i}{suffix}"
@@ -325,15 +304,17 @@ def teach(
     one adding ``feature`` (default: the task's unknown ground truth, a stand-in learned feature), which the
     person knows as theirs."""
     from ferlctl.recordings.corrections import read_correction
-    from ferlctl.reward.correct import correct
+    from ferlctl.reward.correct import Corrector
 
     style = style or PusherStyle()
-    truth = task.ground_truth()
-    scorer = Planner(truth, objects, model=model, dtype=torch.float64)
+    truth = true_reward(task)
+    scorer = reward_planner(truth, objects, model=model, dtype=torch.float64)
     wanted = ee_positions(model, scorer.plan(plans[:, 0], plans[:, -1]).waypoints.reshape(-1, plans.shape[2]))
     wanted = wanted.reshape(len(plans), -1, 3)
     generator = rng(seed, Stream.pushes)
-    reward = task.initial()
+    reward = initial_reward(task)
+    corrector = Corrector(reward, objects, options, model=model, ground_truth=truth)
+    robot = Planner(corrector.planner.cost, objects, model=model, dtype=torch.float64)  # its cost follows the reward
     pending: str | Path | None = feature or task.unknown
     learned: str | None = None
     steps: list[Step] = []
@@ -342,8 +323,7 @@ def teach(
     for done in range(1, rounds + 1):
         satisfied: list[int] = []
         for i, (start, goal) in enumerate(zip(plans[:, 0], plans[:, -1], strict=True)):
-            planner = Planner(reward, objects, model=model, dtype=torch.float64)
-            plan = planner.plan(start[None], goal[None]).waypoints[0]
+            plan = robot.plan(start[None], goal[None]).waypoints[0]
             own = reward.weights()
             if learned is not None:
                 own[task.unknown] = own.pop(learned)
@@ -353,7 +333,7 @@ def teach(
                 satisfied.append(i)
                 continue
             (push,) = read_correction(path).pushes
-            step = correct(reward, objects, push, options, model=model, feature=pending, ground_truth=truth)
+            step = corrector(reward, push, feature=pending)
             steps.append(step)
             reward, learned = step.reward, step.expanded or learned
             pending = None if learned else pending

@@ -16,11 +16,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ferlctl.errors import UsageError
-from ferlctl.planning.optimizer import Planner, Solver
 from ferlctl.planning.pairs import generate_pairs
+from ferlctl.planning.problem import Solver
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.demos import resample
+from ferlctl.reward.tasks import true_reward
 from ferlctl.seeding import Stream, rng
-from ferlctl.simulate.corrections import TASKS
+from ferlctl.tasks import paper_task
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
@@ -58,15 +60,14 @@ def demonstrate(
 ) -> SimulatedDemos:
     """``count`` near-optimal demonstrations of paper task ``task`` (not yet written)."""
     style = style or DemoStyle()
-    if task not in TASKS:
-        raise UsageError(f"the paper's tasks are {', '.join(map(str, TASKS))}", parameter="task", value=task)
+    chosen = paper_task(task)
     if count < 1:
         raise UsageError("simulate at least one demonstration", parameter="count", value=count)
     low, high = style.states
     if not 2 <= low <= high:
         raise UsageError("need 2 <= low <= high states per demonstration", parameter="states", value=style.states)
     pairs = generate_pairs(model, count, seed=seed)
-    planner = Planner(TASKS[task].ground_truth(), scene.objects, model=model)
+    planner = reward_planner(true_reward(chosen), scene.objects, model=model)
     solver = Solver(iterations=style.iterations, restarts=style.restarts, seed=seed)
     knots = planner.plan(pairs.starts, pairs.goals, solver).knots
     generator = rng(seed, Stream.demos)

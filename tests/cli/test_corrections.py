@@ -14,15 +14,9 @@ import pytest
 from ferlctl.artefacts import sha256_path
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.planning.optimizer import Problem
-from ferlctl.recordings.corrections import (
-    AUTHORS_BASELINE,
-    SESSION_EVENT,
-    CorrectionSession,
-    Plan,
-    read_correction,
-    read_corrections,
-    write_correction,
-)
+from ferlctl.recordings.corrections import AUTHORS_BASELINE, SESSION_EVENT, Plan, read_correction
+from ferlctl.recordings.corrections_parquet import read_corrections
+from ferlctl.recordings.writers import CorrectionSession, write_correction
 from ferlctl.reward.terms import make_reward, make_term, read_reward, write_reward
 from ferlctl.scene import load_scene
 from ferlctl.simulate.corrections import PusherStyle, simulate_push
@@ -77,6 +71,37 @@ def _quiet(path: Path) -> Path:
         path, CorrectionSession(joints, times, positions, efforts, [Plan(plan, Problem().times(), 1_000)], events)
     )
     return path
+
+
+_WITHOUT_PANDAS = """
+import sys
+
+
+class NoPandas:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "pandas":
+            raise ImportError("pandas is a dev extra only")
+
+
+sys.meta_path.insert(0, NoPandas())
+from ferlctl.cli.app import main
+
+sys.argv = ["ferlctl", *sys.argv[1:]]
+main()
+"""
+
+
+def test_ingest_corrections_needs_no_pandas(pushed: Path, tmp_path: Path) -> None:
+    """pandas is a dev extra: a plain install ingests corrections all the same."""
+    import subprocess
+    import sys
+
+    artefact = tmp_path / "c.parquet"
+    args = ["ingest", str(pushed), "--kind", "corrections", "-o", str(artefact)]
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_PANDAS, *args], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "1 push(es)" in done.stdout
+    assert pq.read_table(artefact).num_rows > 0
 
 
 def test_ingest_refuses_a_recording_without_a_push_and_options_of_another_kind(pushed: Path, tmp_path: Path) -> None:

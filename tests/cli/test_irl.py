@@ -33,6 +33,8 @@ def test_irl_learn_reward_and_their_metrics(demos: Path, tmp_path: Path) -> None
     assert seeds.code == 0, seeds.stderr
     members = sorted(p.name for p in (tmp_path / "irls").iterdir())
     assert members == ["seed-0", "seed-1", "seed-2"]
+    for written in [tmp_path / "irl" / "REWARD.json", *(tmp_path / "irls").glob("seed-*/REWARD.json")]:
+        assert ".tmp" not in written.read_text(), written  # it names where it is, never the staging folder
     weights = run_cli(
         "learn-reward", demos, "--feature", "table", "--feature", "laptop", *short, "-o", tmp_path / "w.json"
     )

@@ -11,13 +11,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ferlctl.artefacts import artefact_kind, provenance, write_table
+from ferlctl.artefacts import provenance, write_table
 from ferlctl.evaluate import testset
-from ferlctl.evaluate.scoring import training_traces
 from ferlctl.features.store import load_features
 from ferlctl.features.suggest import normalised_values, read_starts
+from ferlctl.features.traces import training_traces
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.states import read_states
+from ferlctl.outputs import artefact_kind
 from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.scene import load_scene
 from ferlctl.simulate.traces import simulate_recording

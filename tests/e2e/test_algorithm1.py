@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ferlctl.planning import Planner, read_pairs
+from ferlctl.planning import read_pairs
 from ferlctl.reward import read_reward
+from ferlctl.reward.cost import reward_planner
 from ferlctl.scene import load_scene
 from tests.conftest import ROOT, run_cli
 
@@ -36,9 +37,9 @@ def test_push_traces_learn_expand_and_plan_better(shared: Path, tmp_path: Path) 
     pairs = tmp_path / "pairs.parquet"
     assert run_cli("pairs", "-n", "100", "--seed", "4", "-o", pairs).code == 0
     chosen, objects = read_pairs(pairs), load_scene(SCENE).objects
-    judge = Planner(read_reward(truth), objects)
+    judge = reward_planner(read_reward(truth), objects)
     costs = {}
     for name, path in (("initial", initial), ("updated", updated)):
-        plans = Planner(read_reward(path), objects).plan(chosen.starts, chosen.goals)
+        plans = reward_planner(read_reward(path), objects).plan(chosen.starts, chosen.goals)
         costs[name] = judge.score(plans.waypoints).total
     assert np.mean(costs["updated"]) < np.mean(costs["initial"])

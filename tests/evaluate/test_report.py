@@ -14,8 +14,9 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
+from ferlctl.evaluate.maps import MapScene, scene_objects
 from ferlctl.evaluate.metrics import best_constant
-from ferlctl.evaluate.report import MapScene, scene_objects
+from ferlctl.evaluate.pages.numbers import mean_se, number
 from ferlctl.kinematics.states import read_states
 from tests.conftest import assert_user_error, run_cli
 
@@ -157,10 +158,12 @@ def test_constant_predictor_warning_when_a_feature_loses(losing_run: tuple[Path,
     assert group["mse"]["mean"] > bar
     page = (report / "report.html").read_text()
     assert 'id="constant-warning"' in page
-    assert f"10 traces: the learned feature is worse than a constant. Mean MSE {group['mse']['mean']:.4f}" in page
-    assert f"{bar:.4f} for {name}" in page
-    assert f"worse than {name} ({bar:.4f})" in page  # beside the number in the summary table
-    assert "warning: 10 traces: the learned feature is worse than a constant" in " ".join(stderr.split())
+    assert f"10 traces: the learned feature is worse than a constant. Mean MSE {mean_se(group['mse'])}" in page
+    assert f"{number(bar)} for {name}" in page
+    assert f"worse than {name} ({number(bar)})" in page  # beside the number in the summary table
+    said = " ".join(stderr.split())
+    assert "warning: 10 traces: the learned feature is worse than a constant" in said
+    assert f"Mean MSE {group['mse']['mean']:.4f} ± {group['mse']['sem']:.4f}" in said  # the terminal's own digits
 
 
 def test_terminal_table_fits_80_columns_with_both_constants(
@@ -197,10 +200,14 @@ def test_terminal_table_fits_80_columns_with_both_constants(
 
 
 def _browse(page: Path, profile: Path, shot: Path) -> str:
-    """The page's DOM after its scripts ran, and a 1400 px wide screenshot of it."""
+    """The page's DOM after its scripts ran in a 1400 px wide window, and a screenshot of it."""
     flags = [*CHROMIUM_FLAGS, f"--user-data-dir={profile}"]
     dom = subprocess.run(
-        ["chromium", *flags, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120, check=False
+        ["chromium", *flags, "--window-size=1400,3000", "--dump-dom", page.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
     )
     subprocess.run(
         ["chromium", *flags, "--window-size=1400,3000", f"--screenshot={shot}", page.as_uri()],
@@ -233,6 +240,7 @@ def test_report_renders_in_a_headless_browser(
     assert _attribute(body, "data-figures-loaded") == str(expected)
     assert _attribute(body, "data-errors") == "0"
     assert _attribute(body, "data-blocked") == "0"  # no request the policy had to stop
+    assert _attribute(body, "data-wide-tables") == ""  # no table scrolls sideways at 1400 px
     assert int(_attribute(body, "data-view3d-points")) > 1000  # the 3-D view drew the test states
     assert (tmp_path / "report.png").stat().st_size > 100_000  # a page with figures, not a blank one
     assert ('id="constant-warning"' in dom) == (which == "losing")

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
-from ferlctl.features import LearnOptions, StatesData
+from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features
 from ferlctl.features.contradictions import check_traces, fold_split, resolve
 from ferlctl.kinematics.states import read_states
 from ferlctl.vocabulary import Contradicting
@@ -85,3 +86,20 @@ def test_learn_feature_names_the_contradicting_traces_and_drops_them(tmp_path: P
     assert traces["contradictions"]["action"] == "drop"
     assert traces["contradictions"]["flagged"] == [5]
     assert traces["states"] == 5 * 8
+
+
+def test_the_check_trained_beside_the_features_is_the_check_trained_alone(tmp_path: Path) -> None:
+    """With ``warn`` the check's networks train in the features' run: the same checks as a run of their own,
+    and the same features as without the check."""
+    data = _data(tmp_path, np.linspace(1.2, 1.5, 8))
+    options = LearnOptions(
+        subspace=["positions"], seeds=(0, 1), check_folds=3, check_epochs=3, config=TrainConfig(epochs=5)
+    )
+    warned = learn_features(data, options)
+    silent = learn_features(data, replace(options, contradicting=Contradicting.off))
+    _, x = data.columns(["positions"])
+    for with_check, without in zip(warned, silent, strict=True):
+        assert all(torch.equal(a, b) for a, b in zip(with_check.member.params, without.member.params, strict=True))
+        alone = check_traces(x, {with_check.member.seed: with_check.trained}, data.order, options)
+        assert with_check.checks == alone[with_check.member.seed]
+        assert without.checks is None

@@ -10,16 +10,17 @@ import numpy as np
 import pytest
 import torch
 
-from ferlctl.artefacts import artefact_kind
 from ferlctl.errors import ArtefactError, UsageError
 from ferlctl.features import StatesData
 from ferlctl.features.ratings import Rating, read_ratings, simulated_ratings, write_ratings
+from ferlctl.groundtruth import admit_typed
 from ferlctl.kinematics.layout import StateLayout
 from ferlctl.kinematics.states import read_states
+from ferlctl.outputs import artefact_kind
 from tests.conftest import run_cli
 from tests.features.helpers import line_states
 
-GT = "tests.features.test_ratings:along_x"
+GT = admit_typed("tests.features.test_ratings:along_x")  # a library caller names its own code
 
 
 def along_x(states: torch.Tensor, layout: StateLayout) -> torch.Tensor:

@@ -15,7 +15,8 @@ from ferlctl.features.store import apply_feature
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.kinematics.states import States
-from ferlctl.reward.terms import build_cost, make_reward, make_term
+from ferlctl.reward.cost import build_cost
+from ferlctl.reward.terms import make_reward, make_term
 from tests.reward.make_feature import make_feature
 
 

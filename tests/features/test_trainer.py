@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,43 @@ def test_members_of_a_large_ensemble_on_the_same_tuples_equal_solo_runs() -> Non
     for e in (0, 4):
         solo = train_ensemble(x, [MemberData(seeds[e], tuples, np.arange(40))], config)[0]
         assert all(torch.equal(a, b) for a, b in zip(solo.params, ensemble[e].params, strict=True))
+
+
+def _mixed_members() -> tuple[list[np.ndarray], list[MemberData]]:
+    """Members on three state matrices of widths 2, 6 and 2 (two matrices of one width), and shorter epochs."""
+    rng = np.random.default_rng(5)
+    inputs = [rng.normal(size=(40, width)).astype(np.float32) for width in (2, 6, 2)]
+    big = build_tuples(specs_of([10, 10, 10, 10]), "increasing")
+    small = build_tuples(specs_of([10, 10]), "increasing")
+    members = [
+        MemberData(1, big, np.arange(40), source=1),
+        MemberData(2, small, np.arange(20), source=0, epochs=2),
+        MemberData(3, big, np.arange(40), source=2),
+        MemberData(4, small, np.arange(20), source=1, epochs=3),
+        MemberData(5, big, np.arange(40), source=0),
+    ]
+    return inputs, members
+
+
+def test_members_of_several_input_widths_and_epochs_in_one_run_equal_solo_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Selection's candidates (and the trace check beside a feature) train as one run: every member is still
+    its own training, bit for bit, in this process and split over forked workers."""
+    inputs, members = _mixed_members()
+    config = TrainConfig(epochs=4, units=16)
+    together = train_ensemble(inputs, members, config)
+    for member, trained in zip(members, together, strict=True):
+        solo_config = TrainConfig(epochs=member.epochs or config.epochs, units=16)
+        (solo,) = train_ensemble(inputs[member.source], [replace(member, source=0, epochs=None)], solo_config)
+        assert trained.params[0].shape == (inputs[member.source].shape[1], 16)
+        assert all(torch.equal(a, b) for a, b in zip(solo.params, trained.params, strict=True))
+        assert (solo.losses, solo.minimum, solo.maximum) == (trained.losses, trained.minimum, trained.maximum)
+    monkeypatch.setattr(runtime, "_workers", 2)
+    progress = _Count()
+    split = train_ensemble(inputs, members, config, progress)
+    assert progress.done == config.epochs
+    for a, b in zip(together, split, strict=True):
+        assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
+        assert a.losses == b.losses
 
 
 class _Count:

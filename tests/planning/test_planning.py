@@ -13,9 +13,11 @@ from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.planning.optimizer import TABLE_LIMIT, Planner, Problem, Solver
+from ferlctl.planning.optimizer import Planner
 from ferlctl.planning.pairs import generate_pairs, read_pairs, write_pairs
+from ferlctl.planning.problem import TABLE_LIMIT, Problem, Solver
 from ferlctl.planning.trajectories import read_trajectories, write_trajectories
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.terms import make_reward, make_term
 from ferlctl.scene import load_scene
 from tests.reward.make_feature import LAPTOP_SCENE, make_feature
@@ -36,7 +38,7 @@ def model() -> RobotModel:
 
 @pytest.fixture(scope="module")
 def task_planner(model: RobotModel) -> Planner:
-    return Planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model)
+    return reward_planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model)
 
 
 def ee_z(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -49,7 +51,7 @@ def test_gradients_through_kinematics_features_and_cost(model: RobotModel, tmp_p
     reward = make_reward(
         [*(make_term(f, w) for f, w in TASK), make_term(str(feature), 5.0), make_term("efficiency", 1)]
     )
-    planner = Planner(reward, OBJECTS, model=model, problem=Problem(table_limit=0.3), dtype=torch.float64)
+    planner = reward_planner(reward, OBJECTS, model=model, problem=Problem(table_limit=0.3), dtype=torch.float64)
     pairs = generate_pairs(model, 2, seed=4)
     start, goal = torch.as_tensor(pairs.starts), torch.as_tensor(pairs.goals)
     inner = torch.as_tensor(np.random.default_rng(1).normal(0, 0.3, (2, 21))) + torch.cat(
@@ -98,7 +100,7 @@ def test_every_one_of_100_pairs_beats_the_straight_line_and_holds_the_table(
 @pytest.mark.slow
 def test_restarts_reach_99_percent_of_a_long_many_restart_reference(model: RobotModel) -> None:
     reward = make_reward([make_term(f, w) for f, w in TASK])
-    planner = Planner(reward, OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(reward, OBJECTS, model=model, dtype=torch.float64)
     pairs = generate_pairs(model, 6, seed=3)
     ours = planner.plan(pairs.starts, pairs.goals, Solver(iterations=100, restarts=8))
     reference = planner.plan(pairs.starts, pairs.goals, Solver(iterations=500, restarts=8, seed=7, gtol=1e-9))
@@ -110,7 +112,7 @@ def test_restarts_reach_99_percent_of_a_long_many_restart_reference(model: Robot
 
 def test_problems_do_not_couple_in_a_batch(model: RobotModel, task_planner: Planner) -> None:
     pairs = generate_pairs(model, 5, seed=2)
-    planner = Planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
     together = planner.plan(pairs.starts, pairs.goals, Solver(iterations=20))
     alone = planner.plan(pairs.starts[2:3], pairs.goals[2:3], Solver(iterations=20))
     np.testing.assert_allclose(together.knots[2], alone.knots[0], atol=1e-8)
@@ -120,12 +122,12 @@ def test_problems_do_not_couple_in_a_batch(model: RobotModel, task_planner: Plan
 def test_per_pair_weights_plan_each_pair_as_its_own_reward(model: RobotModel) -> None:
     pairs = generate_pairs(model, 3, seed=4)
     grid = np.array([[0.0, 10.0, 10.0], [5.0, 2.0, 0.0], [0.0, 0.0, 20.0]])
-    planner = Planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
     solver = Solver(iterations=15)
     batch = planner.plan(pairs.starts, pairs.goals, solver, weights=grid)
     for i, weights in enumerate(grid):
         reward = make_reward([make_term(f, w) for (f, _), w in zip(TASK, weights, strict=True)])
-        alone = Planner(reward, OBJECTS, model=model, dtype=torch.float64).plan(
+        alone = reward_planner(reward, OBJECTS, model=model, dtype=torch.float64).plan(
             pairs.starts[i : i + 1], pairs.goals[i : i + 1], solver
         )
         np.testing.assert_allclose(batch.knots[i], alone.knots[0], atol=1e-8)
@@ -136,7 +138,7 @@ def test_per_pair_weights_plan_each_pair_as_its_own_reward(model: RobotModel) ->
 
 def test_scores_sum_features_over_waypoints_after_the_start(model: RobotModel) -> None:
     reward = make_reward([make_term("table", 10), make_term("laptop", 4), make_term("efficiency", 2)])
-    planner = Planner(reward, OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(reward, OBJECTS, model=model, dtype=torch.float64)
     waypoints = np.random.default_rng(0).uniform(0, 2 * np.pi, (3, 41, 7))
     scores = planner.score(waypoints)
     builder = RawStateBuilder(model, list(OBJECTS))

@@ -27,7 +27,7 @@ from ferlctl.recordings.writers import Session, write_mcap, write_ros1, write_ro
 from tests.recordings.helpers import NAMES
 
 if TYPE_CHECKING:
-    from ferlctl.recordings.dataset import IngestResult
+    from ferlctl.recordings.ingest_stage import IngestResult
 
 #: Container variants: how to write one, and whether it checksums its data (flips are detectable).
 Writer = Callable[[Path, Session, bool], Path]

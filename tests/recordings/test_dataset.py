@@ -105,7 +105,7 @@ def test_joints_matched_by_name_not_position(tmp_path: Path) -> None:
 def test_annotation_start_without_end_and_duplicate_stamps(tmp_path: Path) -> None:
     session = make_session(seed=4, labels=False)
     from ferlctl.recordings import segment
-    from ferlctl.recordings.base import Loss
+    from ferlctl.recordings.recording import Loss
 
     times = session.timeline()[0]
     with pytest.raises(Exception, match="start without an end"):
@@ -123,7 +123,7 @@ def test_annotation_start_without_end_and_duplicate_stamps(tmp_path: Path) -> No
     assert [(s.start, s.stop) for s in kept] == [(3, 7)]
     assert dropped == [1]
     from ferlctl.errors import RecordingError
-    from ferlctl.recordings.dataset import check_times
+    from ferlctl.recordings.ingest_stage import check_times
 
     with pytest.raises(RecordingError, match="duplicated"):
         check_times(np.array([1, 2, 2, 3]), "x", "log")

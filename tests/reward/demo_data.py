@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ferlctl.artefacts import write_table
-from ferlctl.recordings.dataset import ingest
+from ferlctl.recordings.ingest_stage import ingest
 from ferlctl.recordings.options import IngestOptions
 from ferlctl.recordings.writers import Session, write_mcap
 from ferlctl.vocabulary import Kind

@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 import torch
 
+from ferlctl.evaluate.belief_report import report_html
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.planning.optimizer import Planner, Solver
 from ferlctl.planning.pairs import generate_pairs
-from ferlctl.reward.beliefs import BeliefGrid, push_belief, report_html
+from ferlctl.planning.problem import Solver
+from ferlctl.reward.beliefs import BeliefGrid, push_belief
 from ferlctl.reward.confidence import confidence
 from ferlctl.reward.corrections import Deformation, FeatureSums, deform
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.terms import make_reward, make_term
 from ferlctl.scene import load_scene
 from tests.reward.make_feature import LAPTOP_SCENE
@@ -27,7 +29,7 @@ def test_the_belief_plans_one_sample_per_grid_theta_and_sits_beside_beta_hat() -
     model = RobotModel.load()
     pairs = generate_pairs(model, 1, seed=5)
     reward = make_reward([make_term("coffee", 0.0), make_term("table", 10.0)])
-    planner = Planner(reward, OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(reward, OBJECTS, model=model, dtype=torch.float64)
     tau = torch.as_tensor(planner.plan(pairs.starts, pairs.goals).waypoints[0])
     sums = FeatureSums(planner)
     row = torch.as_tensor(Deformation().rows(np.array([6.0]), 0.5, 41))[0]
@@ -55,12 +57,15 @@ def test_the_belief_plans_one_sample_per_grid_theta_and_sits_beside_beta_hat() -
 
 
 def test_the_report_page_embeds_a_figure_per_judgement(tmp_path: Path) -> None:
-    from ferlctl.reward.beliefs import PushBelief
     from ferlctl.reward.confidence import belief
+    from ferlctl.reward.steps import PushBelief
 
     posterior = belief(np.array([1.0, 2.0]), np.array([[2.0, 2.0], [1.5, 3.0]]), np.array([[0.0, 1.0], [1.0, 0.0]]))
     judged = PushBelief(["a", "b"], posterior, np.array([0.2, 3.0]), 1.0, np.array([1.0, 2.0]), np.ones((2, 2)), 10.0)
     page = report_html([SimpleNamespace(beliefs=[judged])], {"pushes": []})  # type: ignore[list-item]
     assert page.count("data:image/png;base64,") == 1
     assert "beta-hat: explained" in page
+    assert "<td>0.200</td><td>" in page  # beta-hat to three significant digits
+    assert "<td>3.00</td><td>" in page
+    assert "Content-Security-Policy" in page  # the shared shell: nothing fetched
     assert (tmp_path / "page.html").write_text(page) > 0

@@ -11,6 +11,7 @@ from ferlctl.planning.optimizer import Planner
 from ferlctl.planning.pairs import generate_pairs
 from ferlctl.reward.confidence import Gradient, belief, beta_hat, confidence, simplex_grid
 from ferlctl.reward.corrections import Deformation, FeatureSums, Rule, deform, feature_change, update_weights
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.terms import make_reward, make_term
 from ferlctl.scene import load_scene
 from tests.reward.make_feature import LAPTOP_SCENE
@@ -23,11 +24,11 @@ def setting() -> tuple[Planner, np.ndarray]:
     """Task 1's ground-truth features on the plan of a pair whose plan under coffee + table crosses the laptop."""
     model = RobotModel.load()
     pairs = generate_pairs(model, 16, seed=0)
-    plans = Planner(make_reward([make_term("coffee", 0), make_term("table", 10)]), OBJECTS, model=model).plan(
+    plans = reward_planner(make_reward([make_term("coffee", 0), make_term("table", 10)]), OBJECTS, model=model).plan(
         pairs.starts, pairs.goals
     )
     truth = make_reward([make_term("coffee", 0), make_term("table", 10), make_term("laptop", 10)])
-    planner = Planner(truth, OBJECTS, model=model, dtype=torch.float64)
+    planner = reward_planner(truth, OBJECTS, model=model, dtype=torch.float64)
     phi = FeatureSums(planner)(torch.as_tensor(plans.waypoints)).numpy()
     return planner, plans.waypoints[int(phi[:, 2].argmax())]
 

@@ -12,22 +12,20 @@ import torch
 from ferlctl.errors import ArtefactError, FerlError, KinematicsError, UsageError
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.planning.optimizer import Planner, Solver
 from ferlctl.planning.pairs import generate_pairs
+from ferlctl.planning.problem import Solver
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.demos import Demos, choose_demos, read_demos, resample
 from ferlctl.reward.irl import (
-    IrlCost,
-    IrlNetwork,
     IrlOptions,
     MaxEntOptions,
     Run,
     deep_maxent_irl,
     deep_maxent_irl_runs,
-    known_terms,
-    load_irl,
     maxent_step,
     write_irl_rewards,
 )
+from ferlctl.reward.irl_network import IrlCost, IrlNetwork, known_terms, load_irl
 from ferlctl.reward.learn_weights import WeightOptions, learn_weights, learn_weights_runs
 from ferlctl.reward.terms import make_reward, make_term, read_reward
 from ferlctl.scene import load_scene
@@ -46,7 +44,7 @@ def _one_thread() -> None:
 def _planned(weights: dict[str, float], count: int, seed: int) -> Demos:
     reward = make_reward([make_term(name, w) for name, w in weights.items()])
     pairs = generate_pairs(MODEL, count, seed=seed)
-    waypoints = Planner(reward, OBJECTS, model=MODEL).plan(pairs.starts, pairs.goals).waypoints
+    waypoints = reward_planner(reward, OBJECTS, model=MODEL).plan(pairs.starts, pairs.goals).waypoints
     return Demos(waypoints, list(range(count)), list(MODEL.joint_names), OBJECTS, "planned")
 
 
@@ -58,7 +56,7 @@ def test_a_step_on_demonstrations_that_avoid_a_feature_raises_its_cost() -> None
         builder.layout.select(["positions"]), known_terms(["laptop"]), layers=2, units=16, seed=0, dtype=torch.float32
     )
     cost = IrlCost(network, builder.layout)
-    laptop = cost.known.features(states)[:, 0] if cost.known is not None else None
+    laptop = cost.known(states)[:, 0] if cost.known is not None else None
     assert laptop is not None
     near, far = states[laptop > 0.3][:41], states[laptop == 0][:41]
     assert len(near) == len(far) == 41
@@ -81,7 +79,7 @@ def test_irl_writes_a_reward_the_planner_plans_under(tmp_path: Path) -> None:
     reward = read_reward(tmp_path / "irl-reward" / "REWARD.json")
     assert [t.kind for t in reward.terms] == ["irl"]
     loaded = load_irl(tmp_path / "irl-reward" / "irl")
-    planner = Planner(reward, OBJECTS, model=MODEL)
+    planner = reward_planner(reward, OBJECTS, model=MODEL)
     states = torch.as_tensor(
         RawStateBuilder(MODEL, list(OBJECTS)).build(demos.waypoints[0], np.array(list(OBJECTS.values()))),
         dtype=torch.float32,

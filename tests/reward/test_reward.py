@@ -17,7 +17,8 @@ from ferlctl.features import load_feature
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.reward.terms import AUTHORS_RANGES, build_cost, make_reward, make_term, read_reward, write_reward
+from ferlctl.reward.cost import build_cost
+from ferlctl.reward.terms import AUTHORS_RANGES, make_reward, make_term, read_reward, write_reward
 from ferlctl.scene import load_scene
 from tests.conftest import SCHEMAS
 from tests.reward.make_feature import LAPTOP_SCENE, make_feature
@@ -146,3 +147,40 @@ def test_an_ensemble_whose_members_chose_different_subspaces_is_the_mean_of_all(
     cost(states).sum().backward()  # differentiable in the states, for the planner
     assert states.grad is not None
     assert bool(states.grad.abs().sum() > 0)
+
+
+class _CountedName(str):
+    """A term name that counts how often it is compared for equality."""
+
+    compared = 0
+    __hash__ = str.__hash__
+
+    def __eq__(self, other: object) -> bool:
+        _CountedName.compared += 1
+        return str.__eq__(self, other)
+
+
+def test_reading_a_reward_of_thousands_of_terms_compares_names_linearly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    count = 3000
+    write_reward(tmp_path / "REWARD.json", make_reward([make_term("table", 1.0, name=f"t{i}") for i in range(count)]))
+    import dataclasses
+
+    from ferlctl.reward import terms
+
+    read_term = terms._read_term
+
+    def counted(raw: object, path: Path, index: int) -> terms.Term:
+        return dataclasses.replace(read_term(raw, path, index), name=_CountedName(raw["name"]))  # type: ignore[index]
+
+    monkeypatch.setattr(terms, "_read_term", counted)
+    _CountedName.compared = 0
+    reward = read_reward(tmp_path / "REWARD.json")
+    assert len(reward.terms) == count
+    assert _CountedName.compared < 10 * count  # a names.count() per name would compare count^2 = 9e6 times
+    doc = json.loads((tmp_path / "REWARD.json").read_text())
+    doc["terms"].append(dict(doc["terms"][5]))
+    (tmp_path / "twice.json").write_text(json.dumps(doc))
+    with pytest.raises(ArtefactError, match="term name 't5' is used twice"):
+        read_reward(tmp_path / "twice.json")

@@ -10,8 +10,10 @@ import pytest
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.recordings.corrections import read_correction
 from ferlctl.reward.correct import correct
+from ferlctl.reward.tasks import initial_reward, true_reward
 from ferlctl.scene import load_scene
-from ferlctl.simulate.corrections import TASKS, simulate_corrections, teach, worst_plans
+from ferlctl.simulate.corrections import simulate_corrections, teach, worst_plans
+from ferlctl.tasks import TASKS
 from tests.reward.make_feature import LAPTOP_SCENE
 
 SCENE = load_scene(LAPTOP_SCENE)
@@ -26,7 +28,9 @@ def test_task_1_push_is_unexplained_until_the_laptop_feature_is_added(model: Rob
     task = TASKS[1]
     (sim,) = simulate_corrections(tmp_path, model, SCENE, 1, 1, seed=0)
     (push,) = read_correction(sim.path).pushes
-    step = correct(task.initial(), SCENE.objects, push, model=model, feature="laptop", ground_truth=task.ground_truth())
+    step = correct(
+        initial_reward(task), SCENE.objects, push, model=model, feature="laptop", ground_truth=true_reward(task)
+    )
     assert not step.explained
     assert (step.confidence.beta < 1.0).all()  # coffee and table cannot explain it
     assert step.expanded == "laptop"

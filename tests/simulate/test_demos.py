@@ -10,11 +10,12 @@ import torch
 
 from ferlctl.errors import UsageError
 from ferlctl.kinematics.model import RobotModel
-from ferlctl.planning.optimizer import Planner
+from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.demos import read_demos
+from ferlctl.reward.tasks import true_reward
 from ferlctl.scene import load_scene
-from ferlctl.simulate.corrections import TASKS
 from ferlctl.simulate.demos import DemoStyle, simulate_demos
+from ferlctl.tasks import TASKS
 from tests.reward.demo_data import ingest_demos
 from tests.reward.make_feature import LAPTOP_SCENE
 
@@ -35,7 +36,7 @@ def test_simulated_demos_round_trip_and_are_near_optimal(tmp_path: Path) -> None
     assert all(STYLE.states[0] <= len(d) <= STYLE.states[1] for d in simulated.demos)
     np.testing.assert_allclose(demos.starts, simulated.starts, atol=1e-9)
     np.testing.assert_allclose(demos.goals, simulated.goals, atol=1e-9)
-    scorer = Planner(TASKS[1].ground_truth(), SCENE.objects, model=MODEL)
+    scorer = reward_planner(true_reward(TASKS[1]), SCENE.objects, model=MODEL)
     line = np.linspace(simulated.starts, simulated.goals, 41, axis=1)
     assert np.all(scorer.score(demos.waypoints).total < scorer.score(line).total)
     again = simulate_demos(tmp_path / "e.mcap", MODEL, SCENE, 1, 3, seed=5, style=STYLE)

@@ -1,18 +1,20 @@
 """What every recording back-end returns: topics, raw messages with their typestore, and notes.
 
-A back-end (``rosbags_reader``, ``mcap_reader``, ``ros1_scan``) implements :class:`Reader`; decoding
-happens afterwards, in bulk (``decode``, ``joints``).
+A back-end (``ros1``, ``rosbag2``, ``mcap_file``; see ``registry``) opens a :class:`Recording` whose
+:class:`Reader` reads through the field's library and falls back to our scanner (``*_scan``) for
+damage and salvage (:func:`library_first`). Decoding happens afterwards, in bulk (``decode``, ``joints``).
 """
 
 from __future__ import annotations
 
 import json
+import struct
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
+    from collections.abc import Callable, Iterable, Sequence
     from pathlib import Path
 
     from rosbags.typesys.store import Typestore
@@ -21,6 +23,21 @@ import numpy as np
 
 from ferlctl.errors import RecordingError
 from ferlctl.progress import SILENT, Progress
+from ferlctl.vocabulary import Format
+
+#: The bare exceptions the container libraries let through on damaged input, besides their own error types.
+LIBRARY_FAILURES: tuple[type[Exception], ...] = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    IndexError,
+    AssertionError,
+    RuntimeError,
+    OverflowError,
+    MemoryError,
+    struct.error,
+)
 
 
 @dataclass(frozen=True)
@@ -133,14 +150,17 @@ class Collector:
 
     def topic_data(self, topics: dict[str, TopicInfo], typestore: Typestore | None) -> dict[str, TopicData]:
         """Each topic's messages sorted by log time (stable: ties keep their file order)."""
-        result = {}
-        for name, info in topics.items():
-            times = np.asarray(self.times[name], dtype=np.int64)
-            order = np.argsort(times, kind="stable")
-            raws = self.raws[name]
-            sorted_raws = raws if (order[:-1] < order[1:]).all() else [raws[i] for i in order.tolist()]
-            result[name] = TopicData(info, typestore, times[order], sorted_raws)
-        return result
+        return {name: sorted_topic(info, typestore, self.times[name], self.raws[name]) for name, info in topics.items()}
+
+
+def sorted_topic(
+    info: TopicInfo, typestore: Typestore | None, log_times: Sequence[int], raws: list[bytes | memoryview]
+) -> TopicData:
+    """One topic's messages sorted by log time (stable: ties keep their read order)."""
+    times = np.asarray(log_times, dtype=np.int64)
+    order = np.argsort(times, kind="stable")
+    sorted_raws = raws if (order[:-1] < order[1:]).all() else [raws[i] for i in order.tolist()]
+    return TopicData(info, typestore, times[order], sorted_raws)
 
 
 @dataclass
@@ -165,6 +185,7 @@ class Recording:
     reader: Reader
     notes: list[str] = field(default_factory=list)
     stated: dict[str, int] = field(default_factory=dict)
+    library: str | None = None  # the library that reads it; None: our own scanner (damage, salvage)
 
     def read(self, topics: Iterable[str], progress: Progress = SILENT) -> Readout:
         """Read every message of the given topics in log-time order; compare with the stated counts."""
@@ -192,52 +213,67 @@ class Reader(Protocol):
         ...
 
 
-def standard_typestore(fmt: str = "ros2") -> Typestore:
-    """The typestore that recordings' embedded definitions are added to: empty for ROS1 (bags carry
-    their own), ROS 2 Humble for the rest (schemas may be left out)."""
-    from rosbags.typesys import Stores, get_typestore
+@dataclass(frozen=True)
+class Backend:
+    """One container kind: what it is called, how its content is recognised, and how it is opened.
 
-    return get_typestore(Stores.EMPTY if fmt == "ros1" else Stores.ROS2_HUMBLE)
+    ``detect(path, head)`` sees the path and the first 16 bytes of a file (empty for a folder) and may
+    refuse a near miss with a RecordingError; ``claims(entry)`` tells a folder's entries that it
+    reads; ``open(path, salvage=...)`` gives the :class:`Recording`.
+    """
+
+    format: Format
+    what: str
+    detect: Callable[[Path, bytes], bool]
+    claims: Callable[[Path], bool]
+    open: Callable[..., Recording]
 
 
-def register_schema(typestore: Typestore, name: str, encoding: str, text: str, path: Path) -> None:
-    """Add a message definition embedded in ``path`` (ros1msg, ros2msg or ros2idl) unless already known."""
-    from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
+def library_first(
+    library: Callable[[], Recording],
+    scanner: Callable[[bool], Recording],
+    errors: tuple[type[Exception], ...],
+    *,
+    salvage: bool,
+) -> Recording:
+    """A recording read through its library; our scanner (``scanner(salvage)``) when salvage is asked for or
+    the library raises one of ``errors``, at opening or at reading, or reads other counts than stated.
 
-    if name in typestore.fielddefs:
-        return
-    if not text.strip():
-        msg = f"{path}: the recording carries no definition of {name}"
-        raise RecordingError(msg)
+    The scanner then names the damage by byte offset, or salvages, with the messages it always gave.
+    """
+    if salvage:
+        return scanner(True)
     try:
-        if encoding in {"ros2msg", "ros1msg"}:
-            typestore.register(get_types_from_msg(text, name))
-        elif encoding == "ros2idl":
-            typestore.register(get_types_from_idl(text))
-    except TypesysError as err:
-        msg = f"{path}: the recording's definition of {name} does not parse ({err})"
-        raise RecordingError(msg) from None
-    missing = _undefined(typestore, name)
-    if missing:
-        msg = f"{path}: the recording's {encoding} schema of {name} leaves {missing} undefined"
-        raise RecordingError(msg)
+        recording = library()
+    except errors:
+        return scanner(False)
+    recording.reader = _LibraryReader(recording, recording.reader, scanner, errors)
+    return recording
 
 
-def _undefined(typestore: Typestore, name: str) -> str | None:
-    """The first type that ``name`` needs (itself or a nested field's type) that the store lacks."""
-    from rosbags.interfaces import Nodetype
+class _LibraryReader:
+    """A library's reader that hands over to the scanner when the library fails or loses messages."""
 
-    pending, seen = [name], set()
-    while pending:
-        current = pending.pop()
-        if current in seen:
-            continue
-        seen.add(current)
-        if current not in typestore.fielddefs:
-            return current
-        for _field, (nodetype, args) in typestore.fielddefs[current][1]:
-            if nodetype == Nodetype.NAME:
-                pending.append(str(args))
-            elif nodetype in {Nodetype.ARRAY, Nodetype.SEQUENCE} and args[0][0] == Nodetype.NAME:
-                pending.append(str(args[0][1]))
-    return None
+    def __init__(
+        self,
+        recording: Recording,
+        library: Reader,
+        scanner: Callable[[bool], Recording],
+        errors: tuple[type[Exception], ...],
+    ) -> None:
+        self.recording, self.library, self.scanner, self.errors = recording, library, scanner, errors
+
+    def read(self, wanted: set[str], progress: Progress) -> Readout:
+        """The library's read when it is whole, else the scanner's."""
+        try:
+            readout = self.library.read(wanted, progress)
+        except self.errors:
+            readout = None
+        stated = self.recording.stated
+        if readout is not None and all(
+            len(readout.data[t].raws) == stated.get(t, len(readout.data[t].raws)) for t in wanted
+        ):
+            return readout
+        scanned = self.scanner(False)
+        self.recording.topics, self.recording.stated, self.recording.library = scanned.topics, scanned.stated, None
+        return scanned.reader.read(wanted, progress)

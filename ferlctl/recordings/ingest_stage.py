@@ -9,18 +9,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 
+import ferlctl.recordings.segment as seg
 from ferlctl.errors import RecordingError, UsageError
 from ferlctl.progress import SILENT
-from ferlctl.recordings import segment as seg
-from ferlctl.recordings.containers import expand_inputs, open_recording
 from ferlctl.recordings.joints import extract_joints, is_joint_topic
+from ferlctl.recordings.registry import expand_inputs, open_recording
 from ferlctl.vocabulary import Kind, Order, TimeBasis
 
 if TYPE_CHECKING:
     from ferlctl.progress import Progress
-    from ferlctl.recordings.base import Readout, Recording
     from ferlctl.recordings.joints import JointSamples
     from ferlctl.recordings.options import IngestOptions
+    from ferlctl.recordings.recording import Readout, Recording
 
 STRING_TYPE = "std_msgs/msg/String"
 SCHEMA_VERSION = 1

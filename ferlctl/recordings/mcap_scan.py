@@ -1,4 +1,4 @@
-"""The mcap back-end: plain MCAP files and rosbag2 mcap storage, read chunk by chunk.
+"""Our MCAP scanner, for damage and salvage: plain MCAP files and rosbag2 mcap storage, chunk by chunk.
 
 The summary (checked against its CRC) lists the chunks, channels and message counts; each chunk is
 then read on its own with the mcap library and its CRC checked, so damage stays in one chunk. A
@@ -16,16 +16,8 @@ from typing import TYPE_CHECKING
 
 from ferlctl.errors import RecordingError
 from ferlctl.progress import SILENT
-from ferlctl.recordings.base import (
-    BrokenRecordError,
-    Collector,
-    Readout,
-    Recording,
-    TopicInfo,
-    register_schema,
-    standard_typestore,
-)
-from ferlctl.recordings.containers import MCAP_MAGIC
+from ferlctl.recordings.recording import BrokenRecordError, Collector, Readout, Recording, TopicInfo
+from ferlctl.recordings.typestore import register_schema, standard_typestore
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
@@ -34,9 +26,11 @@ if TYPE_CHECKING:
 
     from mcap.records import Channel, Chunk, Schema
     from mcap.summary import Summary
+    from rosbags.typesys.store import Typestore
 
     from ferlctl.progress import Progress
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_SIZE = 9 + 20
 _ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "json": "json"}
 
@@ -48,7 +42,7 @@ def _problem(err: Exception) -> str:
     return "checksum mismatch" if isinstance(err, CRCValidationError) else f"{type(err).__name__}: {err}"
 
 
-def _summary(buf: memoryview) -> Summary | None:
+def checked_summary(buf: memoryview) -> Summary | None:
     """The file's summary, checked against the footer's CRC; raises BrokenRecordError when it is unreadable."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
@@ -65,6 +59,33 @@ def _summary(buf: memoryview) -> Summary | None:
         return make_reader(BytesIO(buf)).get_summary()
     except (McapError, EOFError, struct.error, ValueError, UnicodeDecodeError) as err:
         raise BrokenRecordError(summary_start, _problem(err)) from None
+
+
+def channel_topics(
+    path: Path, schemas: dict[int, Schema], channels: dict[int, Channel], counts: dict[str, int]
+) -> dict[str, TopicInfo]:
+    """Every channel's topic, message type (its schema's name) and encoding, with the given counts."""
+    topics: dict[str, TopicInfo] = {}
+    for channel in channels.values():
+        schema = schemas.get(channel.schema_id)
+        encoding = _ENCODINGS.get(channel.message_encoding)
+        if encoding is None:
+            unknown = channel.message_encoding
+            msg = f"{path}: topic {channel.topic} uses unsupported message encoding {unknown!r}"
+            raise RecordingError(msg)
+        msgtype = schema.name if schema is not None else channel.topic
+        topics[channel.topic] = TopicInfo(channel.topic, msgtype, encoding, counts.get(channel.topic, 0))
+    return topics
+
+
+def register_schemas(
+    typestore: Typestore, path: Path, schemas: dict[int, Schema], channels: dict[int, Channel], wanted: set[str]
+) -> None:
+    """Add the embedded schemas of the ``wanted`` topics' channels (JSON needs none) to ``typestore``."""
+    for channel in channels.values():
+        schema = schemas.get(channel.schema_id)
+        if channel.topic in wanted and schema is not None and channel.message_encoding != "json":
+            register_schema(typestore, schema.name, schema.encoding, schema.data.decode(errors="replace"), path)
 
 
 @dataclass
@@ -94,7 +115,7 @@ class McapSource:
                 msg = f"{file}: not an MCAP file (its magic bytes are damaged)"
                 raise RecordingError(msg)
             try:
-                summary = _summary(buf)
+                summary = checked_summary(buf)
             except BrokenRecordError as err:
                 if not salvage:
                     problem = f"at byte {err.offset} ({err.problem})"
@@ -239,15 +260,7 @@ class McapSource:
         """Every channel's topic, message type and encoding, with the given counts."""
         topics: dict[str, TopicInfo] = {}
         for file in self.files:
-            for channel in file.channels.values():
-                schema = file.schemas.get(channel.schema_id)
-                encoding = _ENCODINGS.get(channel.message_encoding)
-                if encoding is None:
-                    unknown = channel.message_encoding
-                    msg = f"{file.path}: topic {channel.topic} uses unsupported message encoding {unknown!r}"
-                    raise RecordingError(msg)
-                msgtype = schema.name if schema is not None else channel.topic
-                topics[channel.topic] = TopicInfo(channel.topic, msgtype, encoding, counts.get(channel.topic, 0))
+            topics.update(channel_topics(file.path, file.schemas, file.channels, counts))
         return topics
 
     def read(self, wanted: set[str], progress: Progress) -> Readout:
@@ -255,12 +268,7 @@ class McapSource:
         out = self.collect(wanted, progress)
         typestore = standard_typestore()
         for file in self.files:
-            for channel in file.channels.values():
-                schema = file.schemas.get(channel.schema_id)
-                if channel.topic in wanted and schema is not None and channel.message_encoding != "json":
-                    register_schema(
-                        typestore, schema.name, schema.encoding, schema.data.decode(errors="replace"), file.path
-                    )
+            register_schemas(typestore, file.path, file.schemas, file.channels, wanted)
         topics = self.topics(dict(out.counts))
         return Readout(out.topic_data({t: topics[t] for t in wanted}, typestore), out.losses())
 

@@ -1,4 +1,4 @@
-"""The rosbag2 sqlite3 back-end: rosbags' AnyReader for the types, SQL for the messages.
+"""Our rosbag2 sqlite3 reader, for damage and salvage: rosbags' AnyReader for the types, SQL for the messages.
 
 SQL reads the storage even when QoS metadata and storage disagree (AnyReader then yields nothing),
 and lets a damaged database be read row block by row block, skipping what SQLite cannot read.
@@ -10,7 +10,8 @@ import sqlite3
 from typing import TYPE_CHECKING
 
 from ferlctl.errors import RecordingError
-from ferlctl.recordings.base import Collector, Readout, Recording, TopicInfo, standard_typestore
+from ferlctl.recordings.recording import Collector, Readout, Recording, TopicInfo
+from ferlctl.recordings.typestore import standard_typestore
 from ferlctl.vocabulary import Format
 
 if TYPE_CHECKING:
