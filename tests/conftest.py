@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +17,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
+
+from tests.zygote import Zygote
 
 # One torch thread in-process, as the CLI chooses for single networks: with two, batched kernels of
 # different ensemble sizes round differently on some CPUs, and tiny ops run slower.
@@ -47,17 +52,27 @@ class Result:
     stderr: str
 
 
+#: What every call sees: a wide terminal for one-line messages, nothing of the developer's environment.
+CLI_ENV = {"COLUMNS": "200", "PATH": "/usr/bin:/bin", "HOME": str(Path.home())}
+_warm: list[Zygote] = []  # this test process's warm process, started on first use
+
+
 def run_cli(*args: object, cwd: Path | None = None) -> Result:
-    """Run ferlctl in a subprocess, exactly as a user would."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "ferlctl", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        check=False,
-        env={"COLUMNS": "200", "PATH": "/usr/bin:/bin", "HOME": str(Path.home())},
-    )
-    return Result(proc.returncode, proc.stdout, proc.stderr)
+    """Run ``python -m ferlctl`` in a process of its own, exactly as a user would (forked from a warm
+    process that has the libraries imported; a fresh interpreter with ``FERLCTL_TEST_FRESH=1``)."""
+    argv = list(map(str, args))
+    if os.environ.get("FERLCTL_TEST_FRESH"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "ferlctl", *argv], capture_output=True, text=True, cwd=cwd, check=False, env=CLI_ENV
+        )
+        return Result(proc.returncode, proc.stdout, proc.stderr)
+    if not _warm:
+        directory = Path(tempfile.mkdtemp(prefix="ferlctl-zygote-"))
+        _warm.append(Zygote(directory, CLI_ENV, ROOT))
+        atexit.register(_warm[0].close)
+        atexit.register(shutil.rmtree, directory, ignore_errors=True)
+    code, stdout, stderr = _warm[0].run(argv, Path(cwd or Path.cwd()).resolve(), CLI_ENV)
+    return Result(code, stdout, stderr)
 
 
 def assert_user_error(result: Result, code: int, *fragments: str) -> None:
