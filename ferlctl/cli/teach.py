@@ -48,10 +48,11 @@ def teach(
     from ferlctl.kinematics import RobotModel
     from ferlctl.runtime import set_threads
     from ferlctl.scene import load_scene
-    from ferlctl.teach import DEFAULT_TASKS, TeachSession, check_port, make_tasks, serve
+    from ferlctl.teach import DEFAULT_TASKS, TeachSession, check_port, load_meshes, make_tasks, serve
 
     loaded = load_scene(scene) if scene else None
     model = RobotModel.load(robot, urdf)
+    meshes = load_meshes(model)
     if practice is not None:
         resolve(practice)
     check_port(host, port)
@@ -60,7 +61,7 @@ def teach(
         output, model, loaded.objects if loaded else {}, order, str(scene) if scene else None, [t.name for t in tasks]
     )
     set_threads(1)
-    served = serve(session, loaded, tasks, host=host, port=port)
+    served = serve(session, loaded, tasks, host=host, port=port, meshes=meshes)
     try:  # from here on Ctrl-C (or SIGTERM) stops the page and keeps the session
         display.out.print(f"teaching page: {served.url} (session {output}; Ctrl-C to stop)")
         threading.Event().wait()

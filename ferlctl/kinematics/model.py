@@ -36,7 +36,7 @@ DEFAULT_ROBOT = "j2s7s300"
 _FIXED, _REVOLUTE, _PRISMATIC = 0, 1, 2
 
 
-def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     """URDF rotation Rz(yaw) Ry(pitch) Rx(roll) in float64."""
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
@@ -79,6 +79,8 @@ class RobotModel:
         import pytorch_kinematics as pk
 
         self.source = source
+        #: The URDF as read (the teaching page draws its visuals).
+        self.urdf_text = urdf_text
         self.urdf_sha256 = hashlib.sha256(urdf_text.encode()).hexdigest()
         kinematics = parse_urdf(urdf_text, source)
         links = set(kinematics.links)
@@ -121,7 +123,7 @@ class RobotModel:
             rotation, translation = np.eye(3), np.zeros(3)
             axis = np.asarray(DEFAULT_AXIS)
             if urdf_joint is not None:
-                rotation = _rpy_matrix(urdf_joint.rpy)
+                rotation = rpy_matrix(urdf_joint.rpy)
                 translation = np.asarray(urdf_joint.xyz, dtype=np.float64)
                 axis = np.asarray(urdf_joint.axis, dtype=np.float64)
             basis_t = None
@@ -129,6 +131,8 @@ class RobotModel:
                 basis = _axis_basis(axis)
                 rotation, basis_t = rotation @ basis, basis.T
             self._frames.append(_Frame(name, parent, kind, joint, rotation, translation, basis_t, axis))
+        #: Every link of the chain, parents before children (each has a frame in ``frames``).
+        self.links: list[str] = [f.name for f in self._frames]
         #: Frames of the raw state: the child link of every movable joint, in joint order.
         by_joint = {f.joint: f.name for f in self._frames if f.kind != _FIXED}
         self.frame_names: list[str] = [by_joint[j] for j in range(len(self.joint_names))]

@@ -224,6 +224,89 @@ def _check_tree(source: str, links: list[str], joints: list[UrdfJoint]) -> None:
         raise _malformed(source, detail)
 
 
+@dataclass(frozen=True)
+class UrdfVisual:
+    """One <visual> of a link, for drawing it: a mesh file (with its scale) or a box, cylinder or sphere
+    (``size``: the box's three sides, the cylinder's radius and length, the sphere's radius), placed at
+    ``xyz``/``rpy`` in the link's frame, with the colour its <material> gives (RGBA in [0, 1]) if any."""
+
+    link: str
+    shape: str
+    size: tuple[float, ...]
+    xyz: _Vector
+    rpy: _Vector
+    filename: str | None = None
+    scale: _Vector = (1.0, 1.0, 1.0)
+    rgba: tuple[float, float, float, float] | None = None
+
+
+_SHAPES = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",)}
+
+
+def _numbers(source: str, where: str, node: ET.Element, attribute: str) -> tuple[float, ...]:
+    """The finite numbers of a required attribute."""
+    text = node.get(attribute)
+    try:
+        values = tuple(float(v) for v in (text or "").split())
+    except ValueError:
+        values = ()
+    if not values or not all(math.isfinite(v) for v in values):
+        raise _malformed(source, f"{where}: <{_local(node)} {attribute}={text!r}> is not finite numbers")
+    return values
+
+
+def _rgba(
+    source: str, where: str, material: ET.Element | None, ns: str, named: dict[str, ET.Element]
+) -> tuple[float, float, float, float] | None:
+    """The colour of a <material>: its own <color>, else that of the robot's material of that name."""
+    if material is None:
+        return None
+    colour = material.find(ns + "color")
+    if colour is None and material.get("name") in named:
+        colour = named[str(material.get("name"))].find(ns + "color")
+    if colour is None:
+        return None
+    rgba = _numbers(source, where, colour, "rgba")
+    if len(rgba) != 4:
+        raise _malformed(source, f"{where}: <color rgba={colour.get('rgba')!r}> is not four numbers")
+    return rgba[0], rgba[1], rgba[2], rgba[3]
+
+
+def parse_visuals(text: str, source: str) -> list[UrdfVisual]:
+    """Every link's <visual> elements, in file order (the kinematics reads none of them)."""
+    root = _read_xml(text, source)
+    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
+    named = {m.get("name", ""): m for m in root.findall(ns + "material")}
+    visuals = []
+    for link in root.findall(ns + "link"):
+        name = link.get("name", "")
+        for number, visual in enumerate(link.findall(ns + "visual"), 1):
+            where = f"link {name!r} visual {number}"
+            origin = visual.find(ns + "origin")
+            xyz = _vector(source, where, origin, "xyz", (0.0, 0.0, 0.0))
+            rpy = _vector(source, where, origin, "rpy", (0.0, 0.0, 0.0))
+            rgba = _rgba(source, where, visual.find(ns + "material"), ns, named)
+            geometry = visual.find(ns + "geometry")
+            shape = None if geometry is None or not len(geometry) else geometry[0]
+            if shape is None:
+                raise _malformed(source, f"{where}: no <geometry> shape")
+            kind = _local(shape)
+            if kind == "mesh":
+                filename = shape.get("filename")
+                if not filename:
+                    raise _malformed(source, f"{where}: <mesh> without a filename")
+                scale = _vector(source, where, shape, "scale", (1.0, 1.0, 1.0))
+                visuals.append(UrdfVisual(name, kind, (), xyz, rpy, filename, scale, rgba))
+            elif kind in _SHAPES:
+                size = tuple(v for a in _SHAPES[kind] for v in _numbers(source, where, shape, a))
+                if len(size) != (3 if kind == "box" else len(_SHAPES[kind])):
+                    raise _malformed(source, f"{where}: <{kind}> needs {' and '.join(_SHAPES[kind])}")
+                visuals.append(UrdfVisual(name, kind, size, xyz, rpy, rgba=rgba))
+            else:
+                raise _malformed(source, f"{where}: unknown shape <{kind}>")
+    return visuals
+
+
 def parse_urdf(text: str, source: str) -> UrdfKinematics:
     """The links and joints of a URDF text, checked; everything else is counted and left out."""
     root = _read_xml(text, source)

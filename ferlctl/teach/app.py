@@ -1,8 +1,10 @@
 """The teaching page's server: the state of one person's session and every action the page offers.
 
-``TeachApp`` is the API the page uses (move the handle or a joint, record / stop / discard / save, learn,
-ask, switch task); the viser panel (``panel``) only wires its widgets to these methods, and a scripted
-teacher can call them directly. Recording samples the arm at the session's fixed rate on a clock thread.
+``TeachApp`` is the API the page uses (move the handle or a joint, record / stop / discard / save, discard
+the last saved trace, learn, ask, move the slice, switch task); the viser panel (``panel``) only wires its
+widgets to these methods, and a scripted teacher can call them directly. Recording samples the arm at the
+session's fixed rate on a clock thread; a moved slice is computed on its own thread, the latest position
+first, each position's states once.
 """
 
 from __future__ import annotations
@@ -18,35 +20,48 @@ from ferlctl.recordings import IngestOptions
 from ferlctl.recordings.segment import trim_stationary
 from ferlctl.teach import learning
 from ferlctl.teach.ik import clamp, ee_position, solve_ik
-from ferlctl.teach.viewer import RobotDrawing, draw_feature, draw_scene, draw_traces
+from ferlctl.teach.viewer import RobotDrawing, draw_feature, draw_scene, draw_slice, draw_traces
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     import viser
 
+    from ferlctl.features import LoadedFeature
+    from ferlctl.kinematics import States
     from ferlctl.scene import Scene
+    from ferlctl.teach.meshes import LinkMesh
     from ferlctl.teach.session import TeachSession
     from ferlctl.teach.tasks import Task
 
 #: Where the arm starts in a new session (the embedded JACO2 holds its hand above the table here).
 HOME = np.array([0.0, 3.6, 0.0, 1.0, 0.0, 1.5, 0.0])
+#: Where the feature is shown: over the workspace states, or on the slice the person moves.
+VIEWS = ("workspace", "slice")
+SLICE_START = ("z", 0.3)  # a table-parallel plane 0.3 m up, where the study's features change most
 
 
 @dataclass
 class Status:
-    """What the page shows besides the 3-D view: a line about the trace, about learning, and its progress."""
+    """What the page shows besides the 3-D view: a line about the trace, about learning and its progress, and
+    about the slice."""
 
     trace: str = "Press record, then drag the arm."
     learning: str = "Not learned yet."
     progress: float = 0.0
+    slice: str = ""
 
 
 class TeachApp:
     """One teaching session served to the browser."""
 
     def __init__(
-        self, server: viser.ViserServer, session: TeachSession, scene: Scene | None, tasks: list[Task]
+        self,
+        server: viser.ViserServer,
+        session: TeachSession,
+        scene: Scene | None,
+        tasks: list[Task],
+        meshes: list[LinkMesh] | None = None,
     ) -> None:
         self.server = server
         self.session = session
@@ -59,14 +74,25 @@ class TeachApp:
         self.training: threading.Thread | None = None
         self.status = Status()
         self.on_change: list[Callable[[], None]] = []
+        self.view = VIEWS[0]
+        self.slice = SLICE_START
+        self.slice_drawn: tuple[str, float] | None = None  # the slice position drawn last
+        self._slice_wanted = threading.Condition(self.lock)
+        self._slice_request: tuple[str, float] | None = None
+        self._slices: dict[tuple[str, float], learning.SliceStates] = {}  # each position's states, computed once
+        self._workspace: States | None = None
+        self._features: dict[str, list[LoadedFeature] | None] = {}  # per task, read once per learning
+        self._closed = False
         self.q = self._start()
         draw_scene(server.scene, session.objects)
-        self.robot = RobotDrawing(server.scene, session.model, self.q)
+        self.robot = RobotDrawing(server.scene, session.model, self.q, meshes or [])
         self.handle = server.scene.add_transform_controls(
             "/handle", scale=0.22, disable_rotations=True, position=ee_position(session.model, self.q)
         )
         self._clock = threading.Event()
         self._ticker = threading.Thread(target=self._tick, name="teach-recorder", daemon=True)
+        self._slicer = threading.Thread(target=self._slice_loop, name="teach-slice", daemon=True)
+        self._slicer.start()
         self.show_task()
 
     def _start(self) -> np.ndarray:
@@ -109,8 +135,11 @@ class TeachApp:
         self._ticker.start()
 
     def close(self) -> None:
-        """Stop the clock (the session is on disk after every save)."""
+        """Stop the clock and the slice's thread (the session is on disk after every save)."""
         self._clock.set()
+        with self.lock:
+            self._closed = True
+            self._slice_wanted.notify_all()
 
     def _tick(self) -> None:
         while not self._clock.wait(1.0 / self.session.rate_hz):
@@ -152,6 +181,18 @@ class TeachApp:
             self.server.scene.remove_by_name("/pending")
             self._say("Discarded. Press record for another trace.")
 
+    def discard_saved(self) -> int:
+        """Remove the task's last saved trace from the session and its recording; returns how many are left."""
+        with self.lock:
+            count = len(self.session.tasks[self.task].traces)
+            if not count:
+                raise UsageError("no saved trace to discard")
+            self.session.discard(self.task, -1)
+            self._draw_saved()
+            stale = " The feature shown was learned with it: learn again." if self._loaded(self.task) else ""
+            self._say(f"Discarded saved trace {count} of {self.task}; {count - 1} saved.{stale}")
+            return count - 1
+
     def save(self, rating: tuple[float, float] | None = None) -> int:
         """Save the stopped trace (with an optional 0-10 start/end rating); returns the task's trace count."""
         with self.lock:
@@ -181,6 +222,8 @@ class TeachApp:
         with self.lock:
             self.server.scene.remove_by_name("/feature")
             self.server.scene.remove_by_name("/pending")
+            self.slice_drawn = None
+            self.status.slice = ""
             self._draw_saved()
             self._show_feature()
             self._changed()
@@ -189,17 +232,91 @@ class TeachApp:
         traces = self.session.tasks[self.task].traces
         draw_traces(self.server.scene, [learning.ee_path(self.session.model, t) for t in traces])
 
+    def _loaded(self, task: str) -> list[LoadedFeature] | None:
+        if task not in self._features:
+            self._features[task] = learning.features(self.session, task)
+        return self._features[task]
+
+    def workspace(self) -> States:
+        """The session's workspace states (read once)."""
+        if self._workspace is None:
+            self._workspace = learning.workspace_states(self.session)
+        return self._workspace
+
     def _show_feature(self) -> None:
         task = self.tasks[self.task]
-        shown = learning.view(self.session, task.name, task.name if task.practice else None)
-        if shown is None:
+        loaded = self._loaded(task.name)
+        if loaded is None:
             self.status.learning = "Not learned yet."
             return
-        draw_feature(self.server.scene, shown)
+        shown = learning.view(loaded, self.workspace(), task.name if task.practice else None)
         what = f"an ensemble of {shown.members}" if shown.members > 1 else "one network"
         self.status.learning = f"Learned ({what}); shown over {len(shown.points)} workspace states."
         if shown.mse is not None:
             self.status.learning += f" True feature beside it (+y); MSE {shown.mse:.3g}."
+        if self.view == "workspace":
+            draw_feature(self.server.scene, shown)
+        else:
+            self.status.slice = "Computing the slice..."
+            self._want_slice()
+
+    # -- the slice -----------------------------------------------------------------------------------------
+    def show(self, view: str) -> None:
+        """Show the feature over the workspace or on the slice."""
+        with self.lock:
+            if view not in VIEWS:
+                raise UsageError(f"unknown view; choose {' or '.join(VIEWS)}", parameter="view", value=view)
+            self.view = view
+            self.slice_drawn = None
+            self.show_task()
+
+    def move_slice(self, axis: str, offset: float) -> None:
+        """Put the slice at the plane ``axis`` = ``offset`` (m); it is drawn when its states are ready."""
+        with self.lock:
+            if axis not in learning.AXES:
+                raise UsageError("the slice's axis is x, y or z", parameter="axis", value=axis)
+            self.slice = (axis, round(float(offset), 3))
+            if self.view == "slice" and self.slice != self.slice_drawn:
+                self.status.slice = "Computing the slice..."
+                self._want_slice()
+                self._changed()
+
+    def wait_slice(self, timeout: float) -> bool:
+        """Wait until the slice where it is now is drawn (for scripted use); whether it was in time."""
+        with self._slice_wanted:
+            return self._slice_wanted.wait_for(lambda: self.slice_drawn == self.slice, timeout)
+
+    def _want_slice(self) -> None:
+        if self._loaded(self.task) is not None:
+            self._slice_request = self.slice
+            self._slice_wanted.notify_all()
+
+    def _slice_loop(self) -> None:
+        """Compute the latest slice asked for (outside the lock, so the arm stays draggable) and draw it."""
+        while True:
+            with self._slice_wanted:
+                self._slice_wanted.wait_for(lambda: self._closed or self._slice_request is not None)
+                if self._closed:
+                    return
+                where, self._slice_request = self._slice_request, None
+            assert where is not None
+            try:
+                cut = self._slices.get(where) or learning.slice_states(self.session, self.workspace(), *where)
+            except FerlError as err:
+                with self.lock:
+                    self._say(f"The slice could not be computed: {err.message}")
+                continue
+            self._slices[where] = cut
+            with self.lock:
+                task = self.tasks[self.task]
+                loaded = self._loaded(task.name)
+                if self.view != "slice" or self.slice != where or loaded is None:
+                    continue
+                draw_slice(self.server.scene, learning.on_slice(loaded, cut, task.name if task.practice else None), cut)
+                self.slice_drawn = where
+                self.status.slice = f"Slice {where[0]} = {where[1]:.3g} m: {len(cut.states.x)} cells the arm reaches."
+                self._slice_wanted.notify_all()
+                self._changed()
 
     def learn(self, members: int = 1) -> threading.Thread:
         """Train the task's feature in the background (``members`` > 1: an ensemble, for asking)."""
@@ -225,6 +342,7 @@ class TeachApp:
             return
         with self.lock:
             self.status.progress = 100.0
+            self._features.pop(task, None)
             if self.task == task:
                 self.show_task()
 

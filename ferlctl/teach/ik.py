@@ -38,25 +38,36 @@ def clamp(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def solve_ik(model: RobotModel, q: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Joint angles near ``q`` (J,) that put the end effector at ``target`` (3,), or as close as the chain
-    reaches: damped least squares from ``q``, clamped to the joint limits after every step."""
-    goal = torch.as_tensor(target, dtype=torch.float64)
-    lower, upper = (torch.as_tensor(side) for side in model.limits.T)
+    reaches (``solve_ik_batch`` of one)."""
+    solved: np.ndarray = solve_ik_batch(model, np.reshape(q, (1, -1)), np.reshape(target, (1, 3)))[0]
+    return solved
 
+
+def solve_ik_batch(model: RobotModel, q: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Joint angles (B, J) near each row of ``q`` (B, J) that put the end effector at the row's target (B, 3), or
+    as close as the chain reaches: damped least squares from ``q``, clamped to the joint limits after every
+    step; a row stops once within ``TOLERANCE``, and the others go on in one batched forward pass."""
+    goal = torch.as_tensor(targets, dtype=torch.float64).reshape(-1, 3)
+    lower, upper = (torch.as_tensor(side) for side in model.limits.T)
     joints = len(model.joint_names)
     eye = torch.eye(joints, dtype=torch.float64)
-    angles = torch.as_tensor(clamp(model, np.asarray(q, dtype=np.float64)))
+    angles = torch.as_tensor(clamp(model, np.asarray(q, dtype=np.float64).reshape(len(goal), joints)))
+    active = torch.arange(len(goal))
     for _ in range(ITERATIONS):
-        # the position and its Jacobian by central differences, in one batched forward pass
-        probes = torch.cat([angles.reshape(1, -1), angles + STEP * eye, angles - STEP * eye])
+        # each row's position and its Jacobian by central differences
+        rows = angles[active].unsqueeze(1)
+        probes = torch.cat([rows, rows + STEP * eye, rows - STEP * eye], dim=1)  # (A, 2J + 1, J)
         with torch.no_grad():
-            positions: torch.Tensor = model.frames(probes, [model.ee_frame])[1][:, 0]
-        error = goal - positions[0]
-        if float(error.norm()) < TOLERANCE:
+            positions = model.frames(probes.reshape(-1, joints), [model.ee_frame])[1].reshape(len(active), -1, 3)
+        error = goal[active] - positions[:, 0]
+        moving = error.norm(dim=1) >= TOLERANCE
+        if not bool(moving.any()):
             break
-        jacobian = ((positions[1 : joints + 1] - positions[joints + 1 :]) / (2 * STEP)).T  # (3, J)
-        metric = jacobian @ jacobian.T + DAMPING**2 * torch.eye(3, dtype=torch.float64)
-        step = jacobian.T @ torch.linalg.solve(metric, error)
-        step = step / max(1.0, float(step.abs().max()) / MAX_STEP)
-        angles = torch.clamp(angles + step, lower, upper)
+        active, positions, error = active[moving], positions[moving], error[moving]
+        jacobian = ((positions[:, 1 : joints + 1] - positions[:, joints + 1 :]) / (2 * STEP)).transpose(1, 2)
+        metric = jacobian @ jacobian.transpose(1, 2) + DAMPING**2 * torch.eye(3, dtype=torch.float64)
+        step = (jacobian.transpose(1, 2) @ torch.linalg.solve(metric, error.unsqueeze(2))).squeeze(2)  # (A, J)
+        step = step / torch.clamp(step.abs().amax(dim=1, keepdim=True) / MAX_STEP, min=1.0)
+        angles[active] = torch.clamp(angles[active] + step, lower, upper)
     result: np.ndarray = angles.numpy().copy()
     return result

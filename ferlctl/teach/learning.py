@@ -3,7 +3,9 @@
 ``learn`` runs what ``ferlctl ingest`` -> ``states`` -> ``learn-feature`` run (same library calls, same
 defaults), writing the artefacts into ``<session>/<task>/``; ``view`` applies the feature to the
 workspace (test-set states spread over the reachable space) and, for a ground truth, scores it as
-``evaluate`` does; ``ask`` runs suggest-starts on the task's ensemble over the same workspace.
+``evaluate`` does; ``slice_states`` builds the states of a plane the person moves (the arm reaching each
+cell of it by IK, from the nearest workspace state) and ``on_slice`` applies the feature to them; ``ask``
+runs suggest-starts on the task's ensemble over the same workspace.
 """
 
 from __future__ import annotations
@@ -28,11 +30,12 @@ from ferlctl.features import (
 )
 from ferlctl.features.options import SuggestOptions
 from ferlctl.groundtruth import evaluate_gt
-from ferlctl.kinematics import build_states, read_states
+from ferlctl.kinematics import RawStateBuilder, States, build_states, read_states
 from ferlctl.progress import SILENT
 from ferlctl.recordings import IngestOptions, ingest
 
 if TYPE_CHECKING:
+    from ferlctl.features import LoadedFeature
     from ferlctl.kinematics import RobotModel
     from ferlctl.progress import Progress
     from ferlctl.scene import Scene
@@ -41,6 +44,9 @@ if TYPE_CHECKING:
 WORKSPACE_FILE = "workspace.parquet"
 WORKSPACE_STATES = 3000
 WORKSPACE_SEED = 0
+SLICE_CELLS = 40  # a slice is a SLICE_CELLS x SLICE_CELLS grid over the workspace's extent
+SLICE_REACH = 0.005  # metres: a cell the IK brings the hand closer than this to is reachable, else left out
+AXES = "xyz"
 
 
 @dataclass(frozen=True)
@@ -98,26 +104,94 @@ def learn(session: TeachSession, scene: Scene | None, task: str, members: int, p
     return output
 
 
-def view(session: TeachSession, task: str, truth_of: str | None) -> FeatureView | None:
-    """The task's learned feature over the workspace (None before it is learned), with the ground truth
-    ``truth_of`` and its MSE when given (normalised and clipped as ``evaluate`` scores it)."""
+def features(session: TeachSession, task: str) -> list[LoadedFeature] | None:
+    """The task's learned feature (every member of an ensemble), or None before it is learned."""
     path = feature_path(session, task)
-    if not path.exists():
-        return None
-    features = load_features([path], clip=True)
-    states = read_states(workspace(session), "workspace")
+    return load_features([path], clip=True) if path.exists() else None
+
+
+def workspace_states(session: TeachSession) -> States:
+    """The session's workspace states, read back."""
+    return read_states(workspace(session), "workspace")
+
+
+def _values(loaded: list[LoadedFeature], states: States) -> np.ndarray:
+    """The members' mean value on every state, clipped to [0, 1]."""
+    mean = np.mean([apply_feature(f, states).column("value").to_numpy() for f in loaded], axis=0)
+    clipped: np.ndarray = np.clip(mean, 0.0, 1.0)
+    return clipped
+
+
+def _ee(states: States) -> np.ndarray:
+    """The end effector's positions (N, 3) of states."""
     ee = states.layout.ee_frame
-    points = states.select([f"{ee}.{a}" for a in "xyz"])
-    learned = np.mean([apply_feature(f, states).column("value").to_numpy() for f in features], axis=0)
+    points: np.ndarray = states.select([f"{ee}.{a}" for a in AXES])
+    return points
+
+
+def view(loaded: list[LoadedFeature], states: States, truth_of: str | None) -> FeatureView:
+    """A learned feature over the workspace ``states``, with the ground truth ``truth_of`` and its MSE when given
+    (normalised and clipped as ``evaluate`` scores it)."""
+    points, learned = _ee(states), _values(loaded, states)
     if truth_of is None:
-        return FeatureView(points, np.clip(learned, 0.0, 1.0), None, None, len(features))
+        return FeatureView(points, learned, None, None, len(loaded))
     x = torch.as_tensor(states.x)
     truth = evaluate_gt(truth_of, x, states.layout)
-    above = x[:, states.layout.columns.index(f"{ee}.z")] > 0
+    above = x[:, states.layout.columns.index(f"{states.layout.ee_frame}.z")] > 0
     errors = [
-        score_feature(f, states.layout.picker(f.columns)(x), truth, above, clip=True)["all"]["mse"] for f in features
+        score_feature(f, states.layout.picker(f.columns)(x), truth, above, clip=True)["all"]["mse"] for f in loaded
     ]
-    return FeatureView(points, np.clip(learned, 0.0, 1.0), truth.numpy(), float(np.mean(errors)), len(features))
+    return FeatureView(points, learned, truth.numpy(), float(np.mean(errors)), len(loaded))
+
+
+@dataclass(frozen=True)
+class SliceStates:
+    """The states of a slice, the plane ``axis`` = ``offset``: a grid of ``shape`` cells of side ``cell`` (m) from
+    the corner ``low`` along the plane's two other axes (in xyz order); the states the arm has in the cells it
+    reaches, and those cells' grid indices (N, 2)."""
+
+    axis: str
+    offset: float
+    states: States
+    cells: np.ndarray
+    shape: tuple[int, int]
+    low: np.ndarray
+    cell: float
+
+
+def slice_states(session: TeachSession, workspace: States, axis: str, offset: float) -> SliceStates:
+    """The states of the plane ``axis`` = ``offset`` over the workspace's extent: each cell's centre reached by IK
+    from the workspace state whose hand is nearest (cells it cannot reach are left out), built as any states."""
+    from ferlctl.teach.ik import solve_ik_batch
+
+    k = AXES.index(axis)
+    ee = _ee(workspace)
+    across = [a for a in range(3) if a != k]
+    low, high = ee[:, across].min(axis=0), ee[:, across].max(axis=0)
+    cell = float((high - low).max()) / SLICE_CELLS
+    grids = [np.arange(lo + cell / 2, hi, cell) for lo, hi in zip(low, high, strict=True)]
+    u, v = (g.ravel() for g in np.meshgrid(*grids, indexing="ij"))
+    shape = (len(grids[0]), len(grids[1]))
+    cells = np.column_stack(np.unravel_index(np.arange(len(u)), shape))
+    targets = np.empty((len(u), 3))
+    targets[:, across[0]], targets[:, across[1]], targets[:, k] = u, v, offset
+    nearest = torch.cdist(torch.as_tensor(targets), torch.as_tensor(ee)).argmin(dim=1).numpy()
+    joints = workspace.select(session.model.joint_names)
+    q = solve_ik_batch(session.model, joints[nearest], targets)
+    builder = RawStateBuilder(session.model, list(session.objects))
+    positions = np.array(list(session.objects.values()), dtype=np.float64).reshape(len(session.objects), 3)
+    x = builder.build(q, positions if len(session.objects) else None)
+    states = States(x, builder.layout, np.zeros(len(x), np.int32), np.arange(len(x), dtype=np.int32), {}, "slice")
+    reached = np.linalg.norm(_ee(states) - targets, axis=1) < SLICE_REACH
+    kept = States(x[reached], builder.layout, states.trace[reached], states.step[reached], {}, "slice")
+    return SliceStates(axis, offset, kept, cells[reached], shape, low, cell)
+
+
+def on_slice(loaded: list[LoadedFeature], cut: SliceStates, truth_of: str | None) -> FeatureView:
+    """A learned feature on a slice's reachable cells (and the ground truth ``truth_of`` there when given)."""
+    points, learned = _ee(cut.states), _values(loaded, cut.states)
+    truth = None if truth_of is None else evaluate_gt(truth_of, torch.as_tensor(cut.states.x), cut.states.layout)
+    return FeatureView(points, learned, None if truth is None else truth.numpy(), None, len(loaded))
 
 
 def ask(session: TeachSession, task: str, progress: Progress = SILENT) -> np.ndarray:

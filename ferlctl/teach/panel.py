@@ -10,6 +10,8 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from ferlctl.errors import FerlError
+from ferlctl.teach.app import VIEWS
+from ferlctl.teach.learning import AXES
 from ferlctl.teach.tasks import convention
 
 if TYPE_CHECKING:
@@ -20,6 +22,8 @@ if TYPE_CHECKING:
     from ferlctl.teach.app import TeachApp
 
 JOINT_RANGE = 3 * math.pi  # slider span of continuous joints (the arm itself is never wrapped)
+SLICE_RANGE = (-1.1, 1.1)  # metres along the slice's axis: the JACO2's reach and a little more
+SLICE_STEP = 0.02
 JOINT_STEP = 0.001  # rad per slider step; the sliders show the arm to this step, the readout exactly
 
 
@@ -55,6 +59,7 @@ class Panel:
         self.stop = gui.add_button("Stop")
         self.discard = gui.add_button("Discard")
         self.save = gui.add_button("Save", color="green")
+        self.unsave = gui.add_button("Discard last saved")
         with gui.add_folder("Ratings (optional, 0-10)"):
             self.rate = gui.add_checkbox("Rate this trace", False)
             self.start_rating = gui.add_slider("Start", 0.0, 10.0, 1.0, 10.0)
@@ -65,6 +70,11 @@ class Panel:
             self.progress: Any = gui.add_progress_bar(0.0, animated=False)
             self.learned = gui.add_markdown("")
             self.ask = gui.add_button("Ask for a start")
+        with gui.add_folder("View"):
+            self.view: Any = gui.add_dropdown("Show feature", VIEWS, initial_value=app.view)
+            self.axis: Any = gui.add_dropdown("Slice across", tuple(AXES), initial_value=app.slice[0])
+            self.offset: Any = gui.add_slider("Slice at (m)", *SLICE_RANGE, SLICE_STEP, app.slice[1])
+            self.sliced = gui.add_markdown("")
         with gui.add_folder("Joints", expand_by_default=False):
             self.joints: list[Any] = [
                 gui.add_slider(name, *_span(low, high), JOINT_STEP, _shown(q))
@@ -76,6 +86,10 @@ class Panel:
         self.stop.on_click(_guarded(app, app.stop))
         self.discard.on_click(_guarded(app, app.discard))
         self.save.on_click(_guarded(app, lambda: app.save(self._rating())))
+        self.unsave.on_click(_guarded(app, app.discard_saved))
+        self.view.on_update(_guarded(app, lambda: app.show(self.view.value)))
+        self.axis.on_update(_guarded(app, lambda: app.move_slice(self.axis.value, self.offset.value)))
+        self.offset.on_update(_guarded(app, lambda: app.move_slice(self.axis.value, self.offset.value)))
         self.learn.on_click(_guarded(app, lambda: app.learn(int(self.members.value))))
         self.ask.on_click(_guarded(app, app.ask))
         for index, slider in enumerate(self.joints):
@@ -99,6 +113,9 @@ class Panel:
         self.trace.content = app.status.trace + state
         self.learned.content = app.status.learning
         self.progress.value = app.status.progress
+        self.view.value = app.view
+        self.axis.value, self.offset.value = app.slice
+        self.sliced.content = app.status.slice
         for slider, value in zip(self.joints, app.q, strict=True):
             slider.value = min(max(_shown(value), slider.min), slider.max)
         self.readout.content = "q = " + ", ".join(f"{v:.9f}" for v in app.q)

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     import viser
 
     from ferlctl.scene import Scene
+    from ferlctl.teach.meshes import LinkMesh
     from ferlctl.teach.session import TeachSession
     from ferlctl.teach.tasks import Task
 
@@ -65,9 +66,17 @@ class Served:
 
 
 def serve(
-    session: TeachSession, scene: Scene | None, tasks: list[Task], *, host: str, port: int, clock: bool = True
+    session: TeachSession,
+    scene: Scene | None,
+    tasks: list[Task],
+    *,
+    host: str,
+    port: int,
+    clock: bool = True,
+    meshes: list[LinkMesh] | None = None,
 ) -> Served:
-    """Serve the teaching page for ``session``; ``clock`` off leaves sampling to the caller (scripted use)."""
+    """Serve the teaching page for ``session``, the robot drawn with ``meshes`` (``load_meshes``) if any;
+    ``clock`` off leaves sampling to the caller (scripted use)."""
     import viser
 
     check_port(host, port)
@@ -80,7 +89,7 @@ def serve(
     server.initial_camera.look_at = CAMERA_LOOK_AT
     server.initial_camera.up = (0.0, 0.0, 1.0)
     server.initial_camera.fov = float(np.radians(CAMERA_FOV))
-    app = TeachApp(server, session, scene, tasks)
+    app = TeachApp(server, session, scene, tasks, meshes)
     panel = Panel(server, app)
     if clock:
         app.start_clock()

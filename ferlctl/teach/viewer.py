@@ -1,8 +1,9 @@
-"""The 3-D view: the robot as simple shapes on its own chain, the table, the scene's objects, the saved
-traces and a learned feature's colour over the workspace, drawn with viser's scene primitives.
+"""The 3-D view: the robot, the table, the scene's objects, the saved traces and a learned feature's colour
+over the workspace or on a slice, drawn with viser's scene primitives.
 
-The embedded URDFs carry no meshes, so every robot is drawn the same way: a cylinder per link between
-consecutive joint frames and a sphere at each joint, posed by the model's forward kinematics.
+A robot whose URDF has visuals is drawn with them (meshes, boxes, ...; ``meshes``), each link's posed at its
+frame by the model's own forward kinematics, so the drawing is the chain the IK moves. The embedded JACO2
+has none: it is drawn as a cylinder per link between consecutive joint frames and a sphere at each joint.
 """
 
 from __future__ import annotations
@@ -13,11 +14,14 @@ import numpy as np
 import torch
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     import viser
 
     from ferlctl.kinematics import RobotModel
     from ferlctl.scene import Objects
-    from ferlctl.teach.learning import FeatureView
+    from ferlctl.teach.learning import FeatureView, SliceStates
+    from ferlctl.teach.meshes import LinkMesh
 
 LINK_RADIUS = 0.035
 LINK_COLOUR = (70, 74, 86)
@@ -55,33 +59,64 @@ def viridis(values: np.ndarray) -> np.ndarray:
 
 
 class RobotDrawing:
-    """The arm in the scene: link cylinders and joint spheres, re-posed for every configuration."""
+    """The arm in the scene, re-posed for every configuration: the URDF's visuals at their links' frames when it
+    has them, else link cylinders and joint spheres."""
 
-    def __init__(self, scene: viser.SceneApi, model: RobotModel, q: np.ndarray) -> None:
+    def __init__(
+        self, scene: viser.SceneApi, model: RobotModel, q: np.ndarray, meshes: Sequence[LinkMesh] = ()
+    ) -> None:
         self.model = model
-        origins = _frames(model, q)
-        lengths = np.linalg.norm(np.diff(origins, axis=0), axis=1)
-        self.links = [
-            scene.add_cylinder(f"/robot/link{i}", radius=LINK_RADIUS, height=max(float(n), 1e-4), color=LINK_COLOUR)
-            for i, n in enumerate(lengths)
-        ]
-        self.joints = [
-            scene.add_icosphere(f"/robot/joint{i}", radius=LINK_RADIUS * 1.25, color=JOINT_COLOUR)
-            for i in range(len(origins))
-        ]
+        self.links = list(dict.fromkeys(m.link for m in meshes))
+        self.frames = [scene.add_frame(f"/robot/{_node(link)}", show_axes=False) for link in self.links]
+        for k, mesh in enumerate(meshes):
+            rgba = mesh.rgba or (*(c / 255 for c in LINK_COLOUR), 1.0)
+            scene.add_mesh_simple(
+                f"/robot/{_node(mesh.link)}/visual{k}",
+                mesh.vertices,
+                mesh.faces,
+                color=(round(255 * rgba[0]), round(255 * rgba[1]), round(255 * rgba[2])),
+                opacity=rgba[3] if rgba[3] < 1.0 else None,
+            )
+        self.cylinders: list[viser.CylinderHandle] = []
+        self.joints: list[viser.IcosphereHandle] = []
+        if not meshes:
+            lengths = np.linalg.norm(np.diff(_frames(model, q), axis=0), axis=1)
+            self.cylinders = [
+                scene.add_cylinder(f"/robot/link{i}", radius=LINK_RADIUS, height=max(float(n), 1e-4), color=LINK_COLOUR)
+                for i, n in enumerate(lengths)
+            ]
+            self.joints = [
+                scene.add_icosphere(f"/robot/joint{i}", radius=LINK_RADIUS * 1.25, color=JOINT_COLOUR)
+                for i in range(len(lengths) + 1)
+            ]
         self.pose(q)
 
-    def pose(self, q: np.ndarray) -> np.ndarray:
-        """Move the drawing to configuration ``q``; returns the frame origins."""
+    def pose(self, q: np.ndarray) -> None:
+        """Move the drawing to configuration ``q``."""
+        if self.links:
+            from viser.transforms import SO3
+
+            with torch.no_grad():
+                rotations, positions = self.model.frames(
+                    torch.as_tensor(q, dtype=torch.float64).reshape(1, -1), self.links
+                )
+            for frame, rotation, position in zip(self.frames, rotations[0].numpy(), positions[0].numpy(), strict=True):
+                frame.wxyz = SO3.from_matrix(rotation).wxyz
+                frame.position = position
+            return
         origins = _frames(self.model, q)
-        for link, start, end in zip(self.links, origins[:-1], origins[1:], strict=True):
+        for link, start, end in zip(self.cylinders, origins[:-1], origins[1:], strict=True):
             span = end - start
             length = float(np.linalg.norm(span))
             link.position = (start + end) / 2
             link.wxyz = _z_to(span / length) if length > 1e-9 else np.array([1.0, 0.0, 0.0, 0.0])
         for joint, origin in zip(self.joints, origins, strict=True):
             joint.position = origin
-        return origins
+
+
+def _node(link: str) -> str:
+    """A link's name as one level of viser's scene tree."""
+    return link.replace("/", "_")
 
 
 def draw_scene(scene: viser.SceneApi, objects: Objects) -> None:
@@ -116,3 +151,44 @@ def draw_feature(scene: viser.SceneApi, shown: FeatureView) -> None:
             "/feature/true", shown.points, viridis(shown.truth), point_size=0.014, point_shape="circle", position=BESIDE
         )
         scene.add_label("/feature/true/label", "true", position=(0.0, 0.0, 1.1))
+
+
+#: A slice's image: RGBA, each grid cell PIXELS x PIXELS so cells stay sharp; its local x and y axes run along
+#: the plane's two axes (xyz order), its normal along the slice's axis.
+PIXELS = 4
+PLANES = {
+    "x": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "z": np.eye(3),
+}
+
+
+def slice_image(values: np.ndarray, cut: SliceStates) -> np.ndarray:
+    """The slice as an RGBA image: each reached cell coloured by its value, the cells the arm cannot reach clear.
+    Row 0 is the plane's far edge along its second axis, as an image's top row is drawn."""
+    across_u, across_v = cut.shape
+    image = np.zeros((across_v, across_u, 4), dtype=np.uint8)
+    image[across_v - 1 - cut.cells[:, 1], cut.cells[:, 0], :3] = viridis(values)
+    image[across_v - 1 - cut.cells[:, 1], cut.cells[:, 0], 3] = 255
+    sharp: np.ndarray = np.repeat(np.repeat(image, PIXELS, axis=0), PIXELS, axis=1)
+    return sharp
+
+
+def draw_slice(scene: viser.SceneApi, shown: FeatureView, cut: SliceStates) -> None:
+    """The learned feature on the slice as an image in its plane, with the plane's outline, and the true feature
+    on the same slice beside it when known (replacing the slice drawn before)."""
+    from viser.transforms import SO3
+
+    scene.remove_by_name("/feature/slice")
+    rotation = PLANES[cut.axis]
+    size = np.array(cut.shape) * cut.cell
+    centre = rotation @ np.array([*(cut.low + size / 2), cut.offset])
+    corners = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]) * [*size / 2, 0.0]
+    outline = np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
+    wxyz = SO3.from_matrix(rotation).wxyz
+    for name, values, beside in (("learned", shown.learned, np.zeros(3)), ("true", shown.truth, BESIDE)):
+        if values is not None:
+            node = f"/feature/slice/{name}"
+            image = slice_image(values, cut)
+            scene.add_image(node, image, float(size[0]), float(size[1]), wxyz=wxyz, position=centre + beside)
+            scene.add_line_segments(f"{node}/outline", outline, (60, 60, 60), thickness=0.004)

@@ -11,6 +11,7 @@ import pytest
 from ferlctl.kinematics import RobotModel
 from ferlctl.scene import Scene, load_scene
 from ferlctl.teach import Served, TeachSession, make_tasks, serve
+from ferlctl.teach.meshes import LinkMesh
 from ferlctl.vocabulary import Order
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -25,13 +26,22 @@ def free_port() -> int:
         return port
 
 
-def start(folder: Path, tasks: list[str], *, practice: str | None = None, clock: bool = True) -> Served:
-    """The laptop scene's teaching page for a session in ``folder``."""
+def start(
+    folder: Path,
+    tasks: list[str],
+    *,
+    practice: str | None = None,
+    clock: bool = True,
+    model: RobotModel | None = None,
+    meshes: list[LinkMesh] | None = None,
+) -> Served:
+    """The laptop scene's teaching page for a session in ``folder`` (the embedded JACO2 unless ``model``)."""
     scene: Scene = load_scene(LAPTOP)
-    model = RobotModel.load()
     chosen = make_tasks(tasks, practice)
-    session = TeachSession.open(folder, model, scene.objects, Order.decreasing, str(LAPTOP), [t.name for t in chosen])
-    return serve(session, scene, chosen, host="127.0.0.1", port=free_port(), clock=clock)
+    session = TeachSession.open(
+        folder, model or RobotModel.load(), scene.objects, Order.decreasing, str(LAPTOP), [t.name for t in chosen]
+    )
+    return serve(session, scene, chosen, host="127.0.0.1", port=free_port(), clock=clock, meshes=meshes)
 
 
 @pytest.fixture

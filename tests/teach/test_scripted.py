@@ -38,13 +38,14 @@ def test_scripted_teacher_learns_the_feature_simulate_traces_learns(tmp_path: Pa
     try:
         _teach(served.app, traces)
         served.app.learn(2).join()  # a bootstrap ensemble, so the page can ask
-        shown = learning.view(served.app.session, "laptop", "laptop")
+        loaded = learning.features(served.app.session, "laptop")
+        assert loaded is not None
+        shown = learning.view(loaded, learning.workspace_states(served.app.session), "laptop")
         asked = served.app.ask()
         status = served.app.status.learning
     finally:
         served.stop()
     assert "ensemble of 2" in status
-    assert shown is not None
     assert shown.mse is not None
     assert f"MSE {shown.mse:.3g}" in status
     session = tmp_path / "session"
