@@ -39,6 +39,7 @@ HOME = np.array([0.0, 3.6, 0.0, 1.0, 0.0, 1.5, 0.0])
 #: Where the feature is shown: over the workspace states, or on the slice the person moves.
 VIEWS = ("workspace", "slice")
 SLICE_START = ("z", 0.3)  # a table-parallel plane 0.3 m up, where the study's features change most
+SLICES_KEPT = 32  # slice positions whose states are kept (about 1.5 MB each for the JACO2), the newest
 
 
 @dataclass
@@ -306,7 +307,10 @@ class TeachApp:
                 with self.lock:
                     self._say(f"The slice could not be computed: {err.message}")
                 continue
-            self._slices[where] = cut
+            self._slices.pop(where, None)
+            self._slices[where] = cut  # the newest last; the oldest is dropped past SLICES_KEPT
+            if len(self._slices) > SLICES_KEPT:
+                del self._slices[next(iter(self._slices))]
             with self.lock:
                 task = self.tasks[self.task]
                 loaded = self._loaded(task.name)

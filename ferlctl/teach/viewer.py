@@ -156,6 +156,7 @@ def draw_feature(scene: viser.SceneApi, shown: FeatureView) -> None:
 #: A slice's image: RGBA, each grid cell PIXELS x PIXELS so cells stay sharp; its local x and y axes run along
 #: the plane's two axes (xyz order), its normal along the slice's axis.
 PIXELS = 4
+SLICE_OPACITY = 220  # of 255: the objects under a slice show through
 PLANES = {
     "x": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
     "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
@@ -169,7 +170,7 @@ def slice_image(values: np.ndarray, cut: SliceStates) -> np.ndarray:
     across_u, across_v = cut.shape
     image = np.zeros((across_v, across_u, 4), dtype=np.uint8)
     image[across_v - 1 - cut.cells[:, 1], cut.cells[:, 0], :3] = viridis(values)
-    image[across_v - 1 - cut.cells[:, 1], cut.cells[:, 0], 3] = 255
+    image[across_v - 1 - cut.cells[:, 1], cut.cells[:, 0], 3] = SLICE_OPACITY
     sharp: np.ndarray = np.repeat(np.repeat(image, PIXELS, axis=0), PIXELS, axis=1)
     return sharp
 
@@ -190,5 +191,9 @@ def draw_slice(scene: viser.SceneApi, shown: FeatureView, cut: SliceStates) -> N
         if values is not None:
             node = f"/feature/slice/{name}"
             image = slice_image(values, cut)
-            scene.add_image(node, image, float(size[0]), float(size[1]), wxyz=wxyz, position=centre + beside)
+            width, height = float(size[0]), float(size[1])
+            where = centre + beside
+            scene.add_image(
+                node, image, width, height, cast_shadow=False, receive_shadow=False, wxyz=wxyz, position=where
+            )
             scene.add_line_segments(f"{node}/outline", outline, (60, 60, 60), thickness=0.004)

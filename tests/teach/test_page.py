@@ -7,12 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import viser
 
+from ferlctl.kinematics import RobotModel
 from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.scene import load_scene
-from ferlctl.teach import Served
+from ferlctl.teach import Served, load_meshes
 from tests.teach.browser import Page, browse, drag, readout
 from tests.teach.conftest import LAPTOP, start
+from tests.teach.robots import arm_package
 
 AXES = (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), np.array([-1.0, 0.0, 0.0]))
 
@@ -68,10 +71,20 @@ def test_three_dragged_traces_are_recorded_learned_and_shown(tmp_path: Path) -> 
                 page.click("Save")
                 page.text(f"Traces saved: {k + 1}")
                 drawn.append(np.array([readout(s) for s in seen]))
+            page.click("Record")  # a fourth trace, saved and then taken back
+            page.text("[recording]")
+            drag(page, np.asarray(served.app.handle.position), AXES[1], 0.13, 3)
+            page.click("Save")
+            page.text("Traces saved: 4")
+            page.click("Discard last saved")
+            page.text("Traces saved: 3")
             page.click("Learn")
             page.tab.get_by_text("workspace states").wait_for(timeout=900_000)  # training: minutes when loaded
             shown = page.text("workspace states")
             assert "Learned (one network)" in shown
+            page.tab.get_by_label("Show feature").click()
+            page.tab.get_by_role("option", name="slice").click()
+            assert page.text("cells the arm reaches").startswith("Slice z = 0.3 m:")
             if os.environ.get("FERLCTL_TEACH_SCREENSHOT"):
                 page.tab.get_by_text("Joints").click()
                 page.tab.locator(".mantine-Notification-closeButton").click()  # the software-WebGL notice
@@ -80,8 +93,8 @@ def test_three_dragged_traces_are_recorded_learned_and_shown(tmp_path: Path) -> 
             assert page.errors == []
     finally:
         served.stop()
-    assert served.server.scene._handle_from_node_name.get("/feature/learned") is not None  # the view drawn
-    read = ingest([tmp_path / "session" / "laptop.mcap"], IngestOptions(scene=load_scene(LAPTOP)))
+    assert served.server.scene._handle_from_node_name.get("/feature/slice/learned") is not None  # the view drawn
+    read = ingest([tmp_path / "session" / "laptop.mcap"], IngestOptions(scene=load_scene(LAPTOP)))  # no 4th trace
     assert read.dataset["order"] == "decreasing"
     assert [t["trace"] for t in read.traces] == [0, 1, 2]
     assert (read.traces[0].get("start_label"), read.traces[0].get("end_label")) == (1.0, 0.0)
@@ -94,3 +107,18 @@ def test_three_dragged_traces_are_recorded_learned_and_shown(tmp_path: Path) -> 
         assert len(rows) >= 3
         assert _is_subsequence(rows, list(seen)), k  # each recorded state is one the IK produced, in order
     assert (tmp_path / "session" / "laptop" / "feature" / "feature.json").is_file()
+
+
+@pytest.mark.slow
+def test_a_robot_with_meshes_is_drawn_without_page_errors(tmp_path: Path) -> None:
+    model = RobotModel.load(urdf=arm_package(tmp_path))
+    served = start(tmp_path / "session", ["laptop"], model=model, meshes=load_meshes(model))
+    try:
+        with browse(served.url) as page:
+            page.tab.get_by_text("Joints").click()
+            page.text("q = ")
+            _local_only(page)
+            assert page.errors == []
+        assert isinstance(served.server.scene._handle_from_node_name.get("/robot/upper/visual1"), viser.MeshHandle)
+    finally:
+        served.stop()

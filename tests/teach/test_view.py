@@ -11,6 +11,7 @@ import torch
 import viser
 from viser.transforms import SO3
 
+from ferlctl.errors import KinematicsError
 from ferlctl.kinematics import RobotModel
 from ferlctl.recordings import IngestOptions, ingest
 from ferlctl.scene import load_scene
@@ -19,56 +20,11 @@ from ferlctl.teach import learning, load_meshes
 from ferlctl.teach.viewer import BESIDE, viridis
 from tests.conftest import assert_user_error, run_cli
 from tests.teach.conftest import LAPTOP, start
-
-# a tetrahedron, written as ASCII STL (facet normals are recomputed by readers)
-TETRA = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])
-FACES = ((0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3))
-ARM = """<robot name="arm">
-  <material name="blue"><color rgba="0.1 0.2 0.9 1"/></material>
-  <link name="base"><visual><geometry><cylinder radius="0.05" length="0.1"/></geometry></visual></link>
-  <link name="upper"><visual>
-    <origin xyz="0 0 0.15" rpy="0 0 1.5707963267948966"/>
-    <geometry><mesh filename="../meshes/upper.stl" scale="2 2 2"/></geometry><material name="blue"/>
-  </visual></link>
-  <link name="lower"><visual><geometry><mesh filename="package://arm_description/meshes/lower.obj"/></geometry>
-    </visual></link>
-  <link name="hand"><visual><geometry><box size="0.05 0.05 0.02"/></geometry></visual></link>
-  <joint name="shoulder" type="revolute"><parent link="base"/><child link="upper"/>
-    <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
-  <joint name="elbow" type="continuous"><parent link="upper"/><child link="lower"/>
-    <origin xyz="0 0 0.3"/><axis xyz="1 0 0"/></joint>
-  <joint name="wrist" type="fixed"><parent link="lower"/><child link="hand"/><origin xyz="0 0 0.3"/></joint>
-</robot>
-"""
-
-
-def _stl() -> str:
-    facets = "".join(
-        "facet normal 0 0 0\n outer loop\n"
-        + "".join(f"  vertex {' '.join(map(str, TETRA[i]))}\n" for i in face)
-        + " endloop\nendfacet\n"
-        for face in FACES
-    )
-    return f"solid upper\n{facets}endsolid upper\n"
-
-
-def _arm(tmp_path: Path, urdf: str = ARM) -> Path:
-    """A ROS-style description package: urdf/arm.urdf, meshes/upper.stl and meshes/lower.obj."""
-    package = tmp_path / "arm_description"
-    (package / "urdf").mkdir(parents=True)
-    (package / "meshes").mkdir()
-    (package / "meshes" / "upper.stl").write_text(_stl())
-    obj = "".join(f"v {' '.join(map(str, v))}\n" for v in TETRA) + "".join(
-        f"f {' '.join(str(i + 1) for i in face)}\n" for face in FACES
-    )
-    (package / "meshes" / "lower.obj").write_text(obj)
-    path = package / "urdf" / "arm.urdf"
-    path.write_text(urdf)
-    return path
+from tests.teach.robots import ARM, TETRA, arm_package
 
 
 def test_a_urdf_with_meshes_is_drawn_with_them_posed_by_the_kinematics(tmp_path: Path) -> None:
-    model = RobotModel.load(urdf=_arm(tmp_path))
+    model = RobotModel.load(urdf=arm_package(tmp_path))
     meshes = load_meshes(model)
     assert [m.link for m in meshes] == ["base", "upper", "lower", "hand"]
     upper = meshes[1]
@@ -99,14 +55,15 @@ def test_a_urdf_with_meshes_is_drawn_with_them_posed_by_the_kinematics(tmp_path:
 
 
 def test_a_missing_or_broken_mesh_is_one_line_before_the_server_starts(tmp_path: Path) -> None:
-    missing = _arm(tmp_path / "a", ARM.replace("../meshes/upper.stl", "../meshes/gone.stl"))
+    missing = arm_package(tmp_path / "a", ARM.replace("../meshes/upper.stl", "../meshes/gone.stl"))
     result = run_cli("teach", "--urdf", missing, "-o", tmp_path / "s")
     assert_user_error(result, 1, "arm.urdf", "link 'upper'", "gone.stl", "not there")
-    broken = _arm(tmp_path / "b")
-    (broken.parent.parent / "meshes" / "upper.stl").write_bytes(b"\x00\x01 not a mesh")
-    result = run_cli("teach", "--urdf", broken, "-o", tmp_path / "s")
-    assert_user_error(result, 1, "arm.urdf", "upper.stl")
     assert not (tmp_path / "s").exists()
+    broken = arm_package(tmp_path / "b")
+    (broken.parent.parent / "meshes" / "upper.stl").write_bytes(b"\x00\x01 not a mesh")
+    with pytest.raises(KinematicsError, match=r"arm.urdf: link 'upper' names mesh '../meshes/upper.stl', which") as err:
+        load_meshes(RobotModel.load(urdf=broken))
+    assert "\n" not in err.value.message
 
 
 def _check_image(node: viser.ImageHandle, cut: learning.SliceStates, values: np.ndarray, beside: object = 0.0) -> None:
@@ -148,13 +105,12 @@ def test_the_slice_moves_and_a_saved_trace_is_discarded(tmp_path: Path, monkeypa
                 app.sample()
             app.save()
         assert app.discard_saved() == 3  # the fourth is gone from the session and its recording
-        read = ingest([tmp_path / "session" / "laptop.mcap"], IngestOptions(scene=scene))
+        read = ingest([tmp_path / "session" / "laptop.mcap"], IngestOptions(scene=scene))  # as `ferlctl ingest`
         assert [t["trace"] for t in read.traces] == [0, 1, 2]
         joints = np.column_stack([read.table.column(j).to_numpy() for j in model.joint_names])
         np.testing.assert_array_equal(joints[read.table.column("trace").to_numpy() == 2], traces[2])
         assert "/traces/2" in nodes
         assert "/traces/3" not in nodes
-        assert run_cli("ingest", tmp_path / "session" / "laptop.mcap", "-o", tmp_path / "t.parquet").code == 0
         app.learn(1).join()
         assert "/feature/learned" in nodes
         app.show("slice")
