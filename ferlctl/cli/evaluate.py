@@ -65,8 +65,11 @@ def testset(
 
 
 def _compact(summary: dict[str, float]) -> str:
-    """Mean and standard error without spaces, so the table fits 80 columns."""
-    return f"{summary['mean']:.4f}±{summary['sem']:.4f}"
+    """Mean and standard error without spaces, so the table fits 80 columns; significant digits (an MSE of
+    3e-5 is not 0.0000)."""
+    from ferlctl.evaluate.pages.numbers import number
+
+    return f"{number(summary['mean'])}±{number(summary['sem'])}"
 
 
 def evaluate(
@@ -90,6 +93,7 @@ def evaluate(
     from ferlctl.runtime import set_threads
 
     claim(output, "ferlctl.report", [testset, *feature_dirs], force=force)
+    from ferlctl.evaluate.pages.numbers import number
     from ferlctl.evaluate.report import evaluate as run_evaluate
     from ferlctl.evaluate.report import write_report
     from ferlctl.evaluate.scoring import constant_warnings
@@ -112,16 +116,16 @@ def evaluate(
                 str(g["all"]["mse"]["n"]),
                 _compact(g["all"]["mse"]),
                 _compact(g["all"]["mse_norm"]),
-                f"{g['all']['mse_zero']['mean']:.4f}",
-                f"{g['all']['mse_mean']['mean']:.4f}",
-                *((f"{g['above_table']['mse_norm']['mean']:.4f}",) if above else ()),
+                number(g["all"]["mse_zero"]["mean"]),
+                number(g["all"]["mse_mean"]["mean"]),
+                *((number(g["above_table"]["mse_norm"]["mean"]),) if above else ()),
             )
             for n, g in doc["groups"].items()
         ),
         right=columns,
     )
     balanced = "; ".join(
-        f"{n} traces {_compact(g['all']['mse_balanced'])} ({g['all']['mse_balanced_zero']['mean']:.4f})"
+        f"{n} traces {_compact(g['all']['mse_balanced'])} ({number(g['all']['mse_balanced_zero']['mean'])})"
         for n, g in doc["groups"].items()
     )
     display.out.print(f"balanced MSE (mean of the MSE where the truth is > 0 and where not; predicting 0): {balanced}")

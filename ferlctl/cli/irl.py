@@ -218,13 +218,15 @@ def evaluate_reward(
     inputs = [*files, truth, testset, *(p for p in (pairs_file, scene) if p is not None)]
     study.document["provenance"] = provenance("evaluate-reward", inputs, recorded)
     write_report(output, study.document, build_reward_page(study, states, plane_of))
+    from ferlctl.evaluate.pages.numbers import mean_se
+
     rows = []
     for method, entry in study.document["methods"].items():
         planned = entry["behaviour"]
         for amount, mse in entry["mse"].items():
             shown = planned and amount.isdigit() and int(amount) in planned["amounts"]
             regret = f"{planned['regret']['mean']:.3f}" if shown else "-"
-            rows.append((method, amount, str(mse["n"]), f"{mse['mean']:.4f} ± {mse['sem']:.4f}", regret))
+            rows.append((method, amount, str(mse["n"]), mean_se(mse), regret))
     display.table(
         f"{output}: {len(files)} reward(s) against {truth}", ("method", "N", "seeds", "reward MSE", "mean regret"), rows
     )

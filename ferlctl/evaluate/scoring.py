@@ -14,6 +14,7 @@ import torch
 from ferlctl.artefacts import provenance
 from ferlctl.errors import EvaluationError
 from ferlctl.evaluate.metrics import aggregate, best_constant, loses_to_constant, score_feature
+from ferlctl.evaluate.pages.numbers import number as significant
 from ferlctl.features.store import LoadedFeature, load_features
 from ferlctl.groundtruth import evaluate_gt, resolve
 from ferlctl.kinematics.states import States, read_states
@@ -176,14 +177,9 @@ def contradiction_notes(document: dict[str, Any]) -> list[str]:
     return notes
 
 
-def fixed(value: float) -> str:
-    """A score as the terminal prints it: four decimals."""
-    return f"{value:.4f}"
-
-
-def constant_warnings(document: dict[str, Any], number: Callable[[float], str] = fixed) -> list[str]:
+def constant_warnings(document: dict[str, Any], number: Callable[[float], str] = significant) -> list[str]:
     """One plain sentence per trace count where the learned feature, or some members, lose to a constant predictor;
-    numbers spelled by ``number`` (the terminal's four decimals, or a page's significant digits)."""
+    numbers spelled by ``number`` (significant digits, for the terminal and the page alike unless told)."""
 
     def mean_se(summary: dict[str, float]) -> str:
         return f"{number(summary['mean'])} ± {number(summary['sem'])}"

@@ -163,7 +163,7 @@ def test_constant_predictor_warning_when_a_feature_loses(losing_run: tuple[Path,
     assert f"worse than {name} ({number(bar)})" in page  # beside the number in the summary table
     said = " ".join(stderr.split())
     assert "warning: 10 traces: the learned feature is worse than a constant" in said
-    assert f"Mean MSE {group['mse']['mean']:.4f} ± {group['mse']['sem']:.4f}" in said  # the terminal's own digits
+    assert f"Mean MSE {mean_se(group['mse'])}" in said  # significant digits, as on the page
 
 
 def test_terminal_table_fits_80_columns_with_both_constants(
@@ -195,7 +195,8 @@ def test_terminal_table_fits_80_columns_with_both_constants(
     row = next(line for line in lines if line.startswith("│") and "±" in line)
     cells = [c.strip() for c in row.strip("│").split("│")]
     assert len(cells) == 6  # traces, n, MSE, MSE_norm, const 0, const mean; no above-table column here
-    assert re.fullmatch(r"\d\.\d{4}±\d\.\d{4}", cells[2])
+    mse = json.loads((tmp_path / "r" / "report.json").read_text())["groups"][cells[0]]["all"]["mse"]
+    assert cells[2] == f"{number(mse['mean'])}±{number(mse['sem'])}"  # significant digits, never 0.0000
     assert "const mean" in proc.stdout
 
 
