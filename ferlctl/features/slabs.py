@@ -141,9 +141,7 @@ class Slabs:
         key = active.tobytes()
         if key not in self._lists:
             on = [e for e in range(len(self.widths)) if active[e]]
-            lists = [[row[i] for e in on for row in self._rows[e][:2]] for i in range(4)]
-            steps = [self._rows[e][2] for e in on for _ in range(2)]
-            self._lists[key] = [*lists, steps], None if len(on) == len(self.widths) else torch.tensor(on)
+            self._lists[key] = self._adam_lists(on), None if len(on) == len(self.widths) else torch.tensor(on)
         (param, grad, avg, sq, steps), on_rows = self._lists[key]
         if on_rows is None:
             self.count.add_(1.0)
@@ -164,6 +162,16 @@ class Slabs:
             amsgrad=False,
             maximize=False,
         )
+
+    def _adam_lists(self, on: list[int]) -> list[list[torch.Tensor]]:
+        """Fused Adam's lists (params, grads, avgs, sqs, step counts) of members ``on``: each its two rows."""
+        lists = [[row[i] for e in on for row in self._rows[e][:2]] for i in range(4)]
+        return [*lists, [self._rows[e][2] for e in on for _ in range(2)]]
+
+    def compiled_state(self) -> tuple[torch.Tensor, torch.Tensor, list[list[torch.Tensor]], torch.Tensor]:
+        """What the compiled steps (:func:`ferlctl.features.steps._run`) update: the common gradient slab, its
+        padding, every member's Adam lists and the step counts."""
+        return self.common.grad, self._pad, self._adam_lists(list(range(len(self.widths)))), self.count
 
     def member(self, e: int) -> list[torch.Tensor]:
         """Member e's parameters as separate contiguous tensors: [W1, b1, W2, b2, ...]."""

@@ -25,6 +25,7 @@ from ferlctl.errors import FeatureError
 from ferlctl.features.members import MemberData, TrainedMember, pack, partition, unpack
 from ferlctl.features.network import NEGATIVE_SLOPE, forward_raw
 from ferlctl.features.slabs import Slabs
+from ferlctl.features.steps import compiled
 from ferlctl.progress import SILENT
 from ferlctl.seeding import rng
 
@@ -37,7 +38,6 @@ if TYPE_CHECKING:
 
 __all__ = ["MemberData", "TrainedMember", "epoch_batches", "ferl_loss", "stacked_gradients", "train_ensemble"]
 
-_aten = torch.ops.aten
 _F = torch.nn.functional
 #: Steps whose batches are gathered at once: the whole epoch's inputs in one kernel, in bounded memory.
 _BLOCK = 256
@@ -120,52 +120,9 @@ def grouped_gradients(
     ``xs``/``weights``: each group's batch (k, 2B, d) and first-layer weights (k, d, units); ``rest``:
     every member's [b1, W2, b2, ...]. Only the first layer runs per group. Returns the first-layer
     weight gradients per group (k, d * units), or writes them into ``first_out`` (k, d, units) and returns
-    none, and the others (E, rows * cols).
+    none, and the others (E, rows * cols). Runs compiled (:mod:`ferlctl.features.steps`).
     """
-    count = y.shape[0]
-    layers = len(rest) // 2 + 1
-    if len(xs) == 1:
-        z = torch.baddbmm(rest[0], xs[0], weights[0])
-    else:
-        bounds = np.cumsum([0, *(x.shape[0] for x in xs)])
-        z = torch.cat(
-            [
-                torch.baddbmm(rest[0][lo:hi], x, wt)
-                for x, wt, lo, hi in zip(xs, weights, bounds[:-1], bounds[1:], strict=True)
-            ]
-        )
-    pre = [z]
-    hidden = _F.leaky_relu(z, NEGATIVE_SLOPE)
-    inputs = [hidden]
-    for layer in range(1, layers - 1):
-        z = torch.baddbmm(rest[2 * layer], hidden, rest[2 * layer - 1])
-        pre.append(z)
-        hidden = _F.leaky_relu(z, NEGATIVE_SLOPE)
-        inputs.append(hidden)
-    # The one-unit output layer as multiply-and-reduce: bmm picks a GEMV kernel whose rounding depends
-    # on the member count, which would make an ensemble member differ from the same seed trained alone.
-    out_weight = rest[-2].view(count, 1, -1)  # (E, 1, units)
-    out = ((hidden * out_weight).sum(2) + rest[-1].view(count, 1)).view(count, 2, -1)
-    f = _F.softplus(out) if bonus is None else _F.softplus(out) - bonus
-    g_f = (torch.sigmoid(f - f.flip(1)) - y) * w
-    grad = _aten.softplus_backward(g_f, out, 1.0, 20.0).view(count, -1, 1)
-    grads: list[torch.Tensor] = [grad] * len(rest)  # every entry is replaced below
-    grads[-2] = (hidden * grad).sum(1)
-    grads[-1] = grad.sum(1)
-    grad = grad * out_weight
-    for layer in range(layers - 2, 0, -1):
-        grad = _aten.leaky_relu_backward(grad, pre[layer], NEGATIVE_SLOPE, False)
-        grads[2 * layer - 1] = torch.bmm(inputs[layer - 1].transpose(1, 2), grad).view(count, -1)
-        grads[2 * layer] = grad.sum(1)
-        grad = torch.bmm(grad, rest[2 * layer - 1].transpose(1, 2))
-    grad = _aten.leaky_relu_backward(grad, pre[0], NEGATIVE_SLOPE, False)
-    grads[0] = grad.sum(1)
-    parts = [grad] if len(xs) == 1 else grad.split([x.shape[0] for x in xs])
-    if first_out is None:
-        return [torch.bmm(x.transpose(1, 2), g).view(x.shape[0], -1) for x, g in zip(xs, parts, strict=True)], grads
-    for x, g, target in zip(xs, parts, first_out, strict=True):
-        torch.bmm(x.transpose(1, 2), g, out=target)
-    return [], grads
+    return compiled().gradients(xs, weights, rest, y, w, bonus, first_out, NEGATIVE_SLOPE)
 
 
 def train_ensemble(
@@ -280,6 +237,7 @@ def _train(
     alive = list(range(len(ranked)))  # positions in ranked of the members still training
     curves: list[list[float]] = [[] for _ in ranked]
     finished: dict[int, TrainedMember] = {}
+    hyper = [config.lr, config.beta1, config.beta2, config.weight_decay, config.eps, NEGATIVE_SLOPE]
     for epoch in range(max(m.epochs or config.epochs for m in ranked)):
         now = [ranked[e] for e in alive]
         batches = epoch_batches(now, [rngs[e] for e in alive], config.batch)
@@ -287,16 +245,30 @@ def _train(
         if any(m.tuples.labelled for m in now):
             bonus = batches["bonus"] * _ranges(slabs, [own[e] for e in alive], now).unsqueeze(0)
         idx = batches["idx"] + offsets[:, alive]
-        ys, ws, active = batches["y"].unbind(0), batches["w"].unbind(0), batches["active"].numpy()
+        ys, ws, active = batches["y"], batches["w"], batches["active"].numpy()
         counts = active.sum(1)
         for lo in range(0, len(idx), _BLOCK):
             block = [
-                _F.embedding(idx[lo : lo + _BLOCK, start:stop], data.stacked[data.widths.index(width)]).unbind(0)
+                _F.embedding(idx[lo : lo + _BLOCK, start:stop], data.stacked[data.widths.index(width)])
                 for start, stop, width in slabs.groups
             ]
             weights, rest = slabs.params()
             out = slabs.first_grads()
-            for s, xs in enumerate(zip(*block, strict=True)):
+            ran = 0
+            if out is not None:  # every step it can take in compiled code, bit for bit the same
+                ran = compiled().run(
+                    block,
+                    ys[lo : lo + _BLOCK],
+                    ws[lo : lo + _BLOCK],
+                    None if bonus is None else bonus[lo : lo + _BLOCK],
+                    counts[lo : lo + _BLOCK].tolist(),
+                    weights,
+                    rest,
+                    out,
+                    *slabs.compiled_state(),
+                    hyper,
+                )
+            for s, xs in enumerate(zip(*(b[ran:].unbind(0) for b in block), strict=True), start=ran):
                 step = lo + s
                 step_bonus = None if bonus is None else bonus[step]
                 k = int(counts[step])
