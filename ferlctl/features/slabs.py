@@ -16,15 +16,10 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-import numpy as np
 import torch
 
 from ferlctl.features.network import Architecture, init_member
-
-if TYPE_CHECKING:
-    from ferlctl.features.options import TrainConfig
 
 #: Elements per work unit of ATen's fused CPU Adam.
 _CHUNK = 16
@@ -104,7 +99,6 @@ class Slabs:
             for g, (start, stop, _) in enumerate(self.groups)
             for e in range(start, stop)
         ]
-        self._lists: dict[bytes, tuple[list[list[torch.Tensor]], torch.Tensor | None]] = {}
         self._pad = torch.zeros(count, self.common.param.shape[1] - self.bounds[-1])
         self._first_pads = [
             torch.zeros(stop - start, part.param.shape[1] - width * self.units)
@@ -125,53 +119,14 @@ class Slabs:
             for part, (start, stop, width) in zip(self.first, self.groups, strict=True)
         ]
 
-    def step(
-        self, active: np.ndarray, first: list[torch.Tensor], rest: list[torch.Tensor], config: TrainConfig
-    ) -> None:
-        """One Adam step (torch.optim.Adam's fused CPU kernel, L2 weight decay) of the ``active`` members.
-
-        ``first`` holds each group's first-layer weight gradients (k, width * units), or nothing when they
-        were written into :meth:`first_grads`; ``rest`` the others (E, rows * cols), or of the first k members
-        when only they are ``active`` (a bool per member). Members without a batch are left as they are.
-        """
-        k = len(rest[0])  # the gradients of the first k members only, when only they have a batch
-        torch.cat([*rest, self._pad[:k]], 1, out=self.common.grad[:k])
-        for weight_grad, pad, part in zip(first, self._first_pads, self.first, strict=bool(first)):
-            torch.cat([weight_grad, pad[: len(weight_grad)]], 1, out=part.grad[: len(weight_grad)])
-        key = active.tobytes()
-        if key not in self._lists:
-            on = [e for e in range(len(self.widths)) if active[e]]
-            self._lists[key] = self._adam_lists(on), None if len(on) == len(self.widths) else torch.tensor(on)
-        (param, grad, avg, sq, steps), on_rows = self._lists[key]
-        if on_rows is None:
-            self.count.add_(1.0)
-        else:
-            self.count.index_add_(0, on_rows, torch.ones(len(on_rows)))
-        torch._fused_adam_(
-            param,
-            grad,
-            avg,
-            sq,
-            [],
-            steps,
-            lr=config.lr,
-            beta1=config.beta1,
-            beta2=config.beta2,
-            weight_decay=config.weight_decay,
-            eps=config.eps,
-            amsgrad=False,
-            maximize=False,
-        )
-
-    def _adam_lists(self, on: list[int]) -> list[list[torch.Tensor]]:
-        """Fused Adam's lists (params, grads, avgs, sqs, step counts) of members ``on``: each its two rows."""
-        lists = [[row[i] for e in on for row in self._rows[e][:2]] for i in range(4)]
-        return [*lists, [self._rows[e][2] for e in on for _ in range(2)]]
-
-    def compiled_state(self) -> tuple[torch.Tensor, torch.Tensor, list[list[torch.Tensor]], torch.Tensor]:
-        """What the compiled steps (:func:`ferlctl.features.steps._run`) update: the common gradient slab, its
-        padding, every member's Adam lists and the step counts."""
-        return self.common.grad, self._pad, self._adam_lists(list(range(len(self.widths)))), self.count
+    def compiled_state(self) -> tuple[list[list[torch.Tensor]], list[list[torch.Tensor]]]:
+        """What a step (:func:`ferlctl.features.steps._run`) updates: [each group's first-layer gradient rows,
+        their padding, [the common gradient slab, its padding, the step counts]], and fused Adam's lists
+        (params, grads, avgs, sqs, step counts), every member's two rows (common, first layer) one after another."""
+        grads = [part.grad for part in self.first]
+        lists = [[row[i] for member in self._rows for row in member[:2]] for i in range(4)]
+        steps = [member[2] for member in self._rows for _ in range(2)]
+        return [grads, self._first_pads, [self.common.grad, self._pad, self.count]], [*lists, steps]
 
     def member(self, e: int) -> list[torch.Tensor]:
         """Member e's parameters as separate contiguous tensors: [W1, b1, W2, b2, ...]."""

@@ -10,6 +10,7 @@ No ``from __future__ import annotations`` here: TorchScript reads the annotation
 """
 
 import functools
+import warnings
 from types import SimpleNamespace
 from typing import List, Optional, Tuple  # noqa: UP035 -- TorchScript's own spelling of the types
 
@@ -82,45 +83,60 @@ def _run(
     ys: torch.Tensor,
     ws: torch.Tensor,
     bonus: Optional[torch.Tensor],  # noqa: UP045
+    active: torch.Tensor,
     counts: List[int],  # noqa: UP006
     weights: List[torch.Tensor],  # noqa: UP006
     rest: List[torch.Tensor],  # noqa: UP006
-    first_out: List[torch.Tensor],  # noqa: UP006
-    common_grad: torch.Tensor,
-    pad: torch.Tensor,
+    first_out: Optional[List[torch.Tensor]],  # noqa: UP006, UP045
+    state: List[List[torch.Tensor]],  # noqa: UP006
     adam: List[List[torch.Tensor]],  # noqa: UP006
-    count: torch.Tensor,
     hyper: List[float],  # noqa: UP006
-) -> int:
-    """Steps of a block: ``xs`` each group's (S, k, 2B, d) batches, ``ys``/``ws``/``bonus`` (S, E, 2, B),
-    ``counts`` the members with a batch per step (the first ones: ranked by tuple count). Returns how many
-    steps ran: a step where only some members of several groups have a batch is left to the caller.
+) -> None:
+    """The steps of a block: gradients, then one fused Adam step (torch.optim.Adam's, L2 weight decay) of the
+    members that have a batch. Members without one are left as they are.
 
-    The Adam lists ``adam`` (params, grads, avgs, sqs, step counts) hold every member's two rows, member
-    after member, so the first k members' are their first 2k entries; ``hyper``: lr, beta1, beta2, weight
-    decay, eps and the leaky ReLUs' slope. What :meth:`ferlctl.features.slabs.Slabs.step` does, in the same kernels.
+    ``xs``: each group's (S, k, 2B, d) batches; ``ys``/``ws``/``bonus`` (S, E, 2, B); ``active`` (S, E) which
+    members have a batch, ``counts`` how many (with one input width they are the first ones: ranked by tuple
+    count). ``first_out``: the groups' first-layer gradient slabs to write into, or None (rows with padding:
+    then copied in with it). ``state``: [the groups' first-layer gradient rows, their padding, [the common
+    gradient slab, its padding, the step counts]] (:meth:`ferlctl.features.slabs.Slabs.compiled_state`).
+    ``adam`` (params, grads, avgs, sqs, step counts) holds every member's two rows, member after member;
+    ``hyper``: lr, beta1, beta2, weight decay, eps and the leaky ReLUs' slope.
     """
     members = ys.shape[1]
+    first_grad, first_pads = state[0], state[1]
+    common_grad, pad, count = state[2][0], state[2][1], state[2][2]
     for s in range(len(counts)):
         k = counts[s]
         step_bonus: Optional[torch.Tensor] = None  # noqa: UP045
-        if k == members:
+        if k == members or len(xs) > 1:
             if bonus is not None:
                 step_bonus = bonus[s]
-            _, others = _gradients([x[s] for x in xs], weights, rest, ys[s], ws[s], step_bonus, first_out, hyper[5])
-        elif len(xs) == 1:
+            first, others = _gradients([x[s] for x in xs], weights, rest, ys[s], ws[s], step_bonus, first_out, hyper[5])
+        else:  # one width: the members with a batch are the first k, the only ones run
             if bonus is not None:
                 step_bonus = bonus[s][:k]
-            x, first, few = [xs[0][s][:k]], [first_out[0][:k]], [p[:k] for p in rest]
-            _, others = _gradients(x, [weights[0][:k]], few, ys[s][:k], ws[s][:k], step_bonus, first, hyper[5])
-        else:
-            return s
-        others.append(pad[:k])
-        torch.cat(others, 1, out=common_grad[:k])
-        count[:k].add_(1.0)
+            out: Optional[List[torch.Tensor]] = None  # noqa: UP006, UP045
+            if first_out is not None:
+                out = [first_out[0][:k]]
+            x, few = [xs[0][s][:k]], [p[:k] for p in rest]
+            first, others = _gradients(x, [weights[0][:k]], few, ys[s][:k], ws[s][:k], step_bonus, out, hyper[5])
+        rows = others[0].shape[0]
+        others.append(pad[:rows])
+        torch.cat(others, 1, out=common_grad[:rows])
+        for g in range(len(first)):
+            size = first[g].shape[0]
+            torch.cat([first[g], first_pads[g][:size]], 1, out=first_grad[g][:size])
         lists = adam
-        if k < members:  # the first k members' rows, appended one by one (a sliced list is not written back)
-            lists = [[part[j] for j in range(2 * k)] for part in adam]
+        if k == members:
+            count.add_(1.0)
+        else:  # the active members' rows, appended one by one (a sliced list is not written back)
+            on: List[int] = []  # noqa: UP006
+            for e in range(members):
+                if bool(active[s, e]):
+                    on.append(e)  # noqa: PERF401 -- TorchScript has no comprehension ifs
+            count.index_add_(0, torch.tensor(on), torch.ones(len(on)))
+            lists = [[part[2 * on[j // 2] + j % 2] for j in range(2 * len(on))] for part in adam]
         torch._fused_adam_(
             lists[0],
             lists[1],
@@ -136,10 +152,15 @@ def _run(
             amsgrad=False,
             maximize=False,
         )
-    return len(counts)
 
 
 @functools.cache
 def compiled() -> SimpleNamespace:
-    """The scripted ``gradients`` and ``run`` (compiled once per process)."""
-    return SimpleNamespace(gradients=torch.jit.script(_gradients), run=torch.jit.script(_run))
+    """The scripted ``gradients`` and ``run`` (compiled once per process); where TorchScript cannot compile
+    them (no source files, a torch without it), the same functions run as Python, slower, with the same numbers."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.13 deprecates TorchScript; it still runs
+            return SimpleNamespace(gradients=torch.jit.script(_gradients), run=torch.jit.script(_run))
+    except Exception:  # whatever TorchScript refuses, the functions run as they are
+        return SimpleNamespace(gradients=_gradients, run=_run)

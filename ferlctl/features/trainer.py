@@ -22,10 +22,10 @@ import torch
 
 from ferlctl import runtime
 from ferlctl.errors import FeatureError
+from ferlctl.features import steps as compiled_steps
 from ferlctl.features.members import MemberData, TrainedMember, pack, partition, unpack
 from ferlctl.features.network import NEGATIVE_SLOPE, forward_raw
 from ferlctl.features.slabs import Slabs
-from ferlctl.features.steps import compiled
 from ferlctl.progress import SILENT
 from ferlctl.seeding import rng
 
@@ -122,7 +122,8 @@ def grouped_gradients(
     weight gradients per group (k, d * units), or writes them into ``first_out`` (k, d, units) and returns
     none, and the others (E, rows * cols). Runs compiled (:mod:`ferlctl.features.steps`).
     """
-    return compiled().gradients(xs, weights, rest, y, w, bonus, first_out, NEGATIVE_SLOPE)
+    first, others = compiled_steps.compiled().gradients(xs, weights, rest, y, w, bonus, first_out, NEGATIVE_SLOPE)
+    return first, others
 
 
 def train_ensemble(
@@ -245,7 +246,7 @@ def _train(
         if any(m.tuples.labelled for m in now):
             bonus = batches["bonus"] * _ranges(slabs, [own[e] for e in alive], now).unsqueeze(0)
         idx = batches["idx"] + offsets[:, alive]
-        ys, ws, active = batches["y"], batches["w"], batches["active"].numpy()
+        ys, ws, active = batches["y"], batches["w"], batches["active"]
         counts = active.sum(1)
         for lo in range(0, len(idx), _BLOCK):
             block = [
@@ -253,38 +254,19 @@ def _train(
                 for start, stop, width in slabs.groups
             ]
             weights, rest = slabs.params()
-            out = slabs.first_grads()
-            ran = 0
-            if out is not None:  # every step it can take in compiled code, bit for bit the same
-                ran = compiled().run(
-                    block,
-                    ys[lo : lo + _BLOCK],
-                    ws[lo : lo + _BLOCK],
-                    None if bonus is None else bonus[lo : lo + _BLOCK],
-                    counts[lo : lo + _BLOCK].tolist(),
-                    weights,
-                    rest,
-                    out,
-                    *slabs.compiled_state(),
-                    hyper,
-                )
-            for s, xs in enumerate(zip(*(b[ran:].unbind(0) for b in block), strict=True), start=ran):
-                step = lo + s
-                step_bonus = None if bonus is None else bonus[step]
-                k = int(counts[step])
-                if k == len(alive) or len(slabs.groups) > 1:
-                    first, others = grouped_gradients(list(xs), weights, rest, ys[step], ws[step], step_bonus, out)
-                else:  # one width, ranked by tuple count: the members with a batch are the first k, the only ones run
-                    first, others = grouped_gradients(
-                        [xs[0][:k]],
-                        [weights[0][:k]],
-                        [p[:k] for p in rest],
-                        ys[step][:k],
-                        ws[step][:k],
-                        None if step_bonus is None else step_bonus[:k],
-                        None if out is None else [out[0][:k]],
-                    )
-                slabs.step(active[step], first, others, config)
+            compiled_steps.compiled().run(
+                block,
+                ys[lo : lo + _BLOCK],
+                ws[lo : lo + _BLOCK],
+                None if bonus is None else bonus[lo : lo + _BLOCK],
+                active[lo : lo + _BLOCK],
+                counts[lo : lo + _BLOCK].tolist(),
+                weights,
+                rest,
+                slabs.first_grads(),
+                *slabs.compiled_state(),
+                hyper,
+            )
         for e, position in enumerate(alive):
             params = slabs.member(e)
             curves[position].append(ferl_loss(own[position], params, ranked[position].tuples, ranked[position].rows))

@@ -6,6 +6,7 @@ import os
 import signal
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import torch
 
 from ferlctl import runtime
 from ferlctl.errors import FeatureError, FerlError
-from ferlctl.features import TrainConfig, trainer
+from ferlctl.features import TrainConfig, steps, trainer
 from ferlctl.features.network import Architecture, forward_raw, init_member
 from ferlctl.features.trainer import (
     MemberData,
@@ -228,3 +229,20 @@ def test_end_labels_enter_as_bonus(tmp_path: Path) -> None:
         out[name] = phi_at(tmp_path / name, 0.5)
     assert out["labelled"] < out["plain"] - 0.15
     assert abs(out["labelled"] - 0.5) < 0.2
+
+
+def test_compiled_steps_equal_the_same_functions_run_as_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The step runs as TorchScript; where TorchScript is unavailable, the same functions run as Python and
+    give every member bit for bit (several widths, members sitting out, a padded first layer)."""
+    assert isinstance(steps.compiled().run, torch.jit.ScriptFunction)
+    inputs, members = _mixed_members()
+    for units in (16, 5):  # 5: the first layer's rows are padded (widths 2 and 6), its gradients copied in
+        config = TrainConfig(epochs=3, units=units)
+        scripted = train_ensemble(inputs, members, config)
+        monkeypatch.setattr(steps, "compiled", lambda: SimpleNamespace(gradients=steps._gradients, run=steps._run))
+        python = train_ensemble(inputs, members, config)
+        monkeypatch.undo()
+        for a, b in zip(scripted, python, strict=True):
+            assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
+            assert a.losses == b.losses
+        assert not torch.equal(scripted[0].params[0], init_member(Architecture(6, 2, units), 1)[0])
