@@ -123,9 +123,15 @@ def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     training = time.process_time() - start
     figure = f"learn-feature laptop, 10 traces, 1 seed: training ({len(learned.tuples):,} tuples)"
     rows = [Row("learning", figure, training, "s", BASELINE, plain_one, "in-process, one thread")]
-    one = _process("learn-feature", states, "--traces", 10, "--subspace", "positions", "-o", tmp / "one")
-    figure = "learn-feature laptop, 10 traces, 1 seed: whole process"
-    rows.append(Row("learning", figure, one["critical"], "s", BASELINE, plain_one, f"wall {one['wall']:.1f} s"))
+    one_runs: tuple[tuple[str, tuple[object, ...]], ...] = (
+        ("defaults (selection, trace check)", ()),
+        ("--subspace positions", ("--subspace", "positions")),
+    )
+    for label, extra in one_runs:
+        one = _process("learn-feature", states, "--traces", 10, *extra, "-o", tmp / "one", "--force")
+        figure = f"learn-feature laptop, 10 traces, 1 seed, {label}: whole process"
+        note = f"CPU critical path; wall {one['wall']:.1f} s"
+        rows.append(Row("learning", figure, one["critical"], "s", BASELINE, plain_one, note))
     ensemble = LearnOptions(subspace=["positions"], traces=10, seeds=tuple(range(10)))
     plain_ten = sum(_plain(laptop, seed, ensemble, 1) for seed in ensemble.seeds)
     _, x = laptop.columns(["positions"])

@@ -4,6 +4,8 @@ For a 64-unit MLP and 32-tuple batches, eager autograd and ``torch.optim.Adam`` 
 per step on these CPUs, almost all of it per-op overhead. Here each step is a fixed, short list of
 batched kernels over all members at once: gather the batch's states, ``baddbmm`` per layer, the
 fused ATen backward kernels of leaky ReLU and softplus, and Adam on one flat parameter buffer.
+The steps of a block run as one TorchScript call (:mod:`ferlctl.features.steps`): the same kernels
+without Python between them, 1.4-1.6x faster a step for one member, the same numbers.
 The maths is that of the paper's loss (Eq. 2-3, Bradley-Terry) and of ``torch.optim.Adam`` with
 L2 weight decay; the tests compare the gradients with autograd.
 
