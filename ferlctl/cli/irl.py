@@ -89,10 +89,10 @@ def irl(
     recorded = parameters(locals(), exclude=("demos", "force"))
     from ferlctl.artefacts import provenance
     from ferlctl.cli import display
-    from ferlctl.reward.irl import IrlOptions, MaxEntOptions, deep_maxent_irl_runs, write_irl_rewards
+    from ferlctl.reward.irl import IrlOptions, deep_maxent_irl_runs, warm_maxent, write_irl_rewards
     from ferlctl.runtime import set_threads
 
-    options = IrlOptions(maxent=MaxEntOptions(iterations=iterations, samples=samples, sampling=sampling, spread=spread))
+    options = IrlOptions(maxent=warm_maxent(iterations=iterations, samples=samples, sampling=sampling, spread=spread))
     claim(output, "ferlctl.reward", _inputs(demos, scene, strata), force=force)
     set_threads(1)
     model, runs = _runs(demos, scene, count, seeds, strata)

@@ -125,10 +125,16 @@ def plan(
         str | None, typer.Option(metavar="Q", help="One start configuration: comma-separated joint angles (rad).")
     ] = None,
     goal: Annotated[str | None, typer.Option(metavar="Q", help="Its goal configuration (rad).")] = None,
-    iterations: Annotated[int, typer.Option(metavar="N", help="Optimiser iterations (the authors': 50).")] = 50,
+    iterations: Annotated[int, typer.Option(metavar="N", help="Optimiser iterations (the authors': 50).")] = 70,
+    starts: Annotated[
+        int, typer.Option(metavar="N", help="The straight line and N-1 lifted starts (the authors': 1).")
+    ] = 3,
     restarts: Annotated[
-        int, typer.Option(metavar="N", help="Random restarts besides the straight line; the best plan is kept.")
-    ] = 0,
+        int, typer.Option(metavar="N", help="Random restarts besides those starts; the best plan is kept.")
+    ] = 3,
+    keep: Annotated[
+        int, typer.Option(metavar="N", help="Runs per pair kept after 10 iterations (0: all, the authors').")
+    ] = 2,
     seed: Annotated[int, seed_option("Seed of the restarts.")] = 0,
     recording: Annotated[
         Path | None, typer.Option(metavar="PATH", help="Also write the plans as a JointState recording to replay.")
@@ -156,7 +162,7 @@ def plan(
 
     if (pairs_file is None) == (start is None or goal is None):
         raise UsageError("give either `pairs_file` or both `start` and `goal`")
-    solver = Solver(iterations=iterations, restarts=restarts, seed=seed)
+    solver = Solver(iterations=iterations, starts=starts, restarts=restarts, keep=keep, seed=seed)
     vectors = [np.array(parse_floats(text, name)) for text, name in ((start, "start"), (goal, "goal")) if text]
     claim(output, "ferlctl.plan", [reward, scene, pairs_file], force=force)
     if recording is not None:

@@ -29,7 +29,7 @@ import torch
 from ferlctl.errors import EvaluationError
 from ferlctl.evaluate.metrics import aggregate
 from ferlctl.planning.pairs import ee_positions
-from ferlctl.planning.problem import Solver, straight_line
+from ferlctl.planning.problem import PLAN, Solver, straight_line
 from ferlctl.progress import SILENT
 from ferlctl.reward.cost import build_cost, reward_planner
 from ferlctl.vocabulary import Behaviours
@@ -48,7 +48,7 @@ if TYPE_CHECKING:
 
 
 #: How the ground truth's own plans are found: more iterations and restarts than a learned reward's.
-REFERENCE = Solver(iterations=100, restarts=4)
+REFERENCE = Solver(iterations=100, starts=3, restarts=6, keep=3, cull=10)
 
 
 def state_costs(reward: Reward, states: np.ndarray, layout: StateLayout, chunk: int = 8192) -> np.ndarray:
@@ -106,8 +106,8 @@ def behaviour_accuracy(
     reference: Solver | None = None,
     min_gain: float = 1e-3,
 ) -> dict[str, Behaviour]:
-    """Behaviour of each named reward's plans (``solver``) and of the ground truth's own (key ``ground truth``,
-    planned with ``reference``)."""
+    """Behaviour of each named reward's plans (``solver``, default ``plan``'s) and of the ground truth's own
+    (key ``ground truth``, planned with ``reference``)."""
     judge = reward_planner(truth, objects, model=model)
 
     def cost(knots: np.ndarray | torch.Tensor) -> np.ndarray:
@@ -117,7 +117,7 @@ def behaviour_accuracy(
 
     plans = {"ground truth": judge.plan(pairs.starts, pairs.goals, reference or REFERENCE)}
     for name, reward in rewards.items():
-        plans[name] = reward_planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver)
+        plans[name] = reward_planner(reward, objects, model=model).plan(pairs.starts, pairs.goals, solver or PLAN)
     costs = {name: cost(plan.knots) for name, plan in plans.items()}
     best = np.min(np.stack(list(costs.values())), 0)
     line = straight_line(torch.as_tensor(pairs.starts), torch.as_tensor(pairs.goals), judge.problem.knots)

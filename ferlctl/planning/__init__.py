@@ -5,6 +5,8 @@ from __future__ import annotations
 from ferlctl._lazy import lazy
 
 __all__ = [
+    "AUTHORS",
+    "PLAN",
     "Pairs",
     "PlanResult",
     "Planner",
@@ -24,6 +26,8 @@ __all__ = [
 __getattr__ = lazy(
     __name__,
     {
+        "AUTHORS": "problem",
+        "PLAN": "problem",
         "Pairs": "pairs",
         "PlanResult": "optimizer",
         "Planner": "optimizer",

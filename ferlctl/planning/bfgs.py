@@ -21,6 +21,7 @@ def batched_structured_bfgs(
     fun: Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
     x0: torch.Tensor,
     solver: Solver,
+    runs: int = 1,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Minimise P independent problems at once, one evaluation per iteration.
 
@@ -29,7 +30,9 @@ def batched_structured_bfgs(
     rest from secants with the known part removed. Each problem takes the Levenberg-Marquardt step
     (B + known + lambda I) d = -g with its own lambda, kept if the decrease is a fair share of the
     model's prediction; lambda shrinks after good steps and grows after bad ones (a trust region,
-    like TrajOpt's). Converged problems leave the batch. Returns x, f and iterations per problem.
+    like TrajOpt's). Converged problems leave the batch. Problems come in groups of ``runs`` consecutive
+    ones (the starts of one pair): after ``solver.cull`` iterations each group keeps its ``solver.keep``
+    lowest (0: all) and the rest leave. Returns x, f and iterations per problem.
     """
     problems, n = x0.shape
     eps = torch.finfo(x0.dtype).eps
@@ -42,7 +45,10 @@ def batched_structured_bfgs(
     damping = (g.abs().amax(1) / solver.first_step).clamp(min=1e-8)  # first step about first_step rad
     iterations = torch.zeros(problems, dtype=torch.long)
     active = g.abs().amax(1) > solver.gtol
-    for _ in range(solver.iterations):
+    for iteration in range(solver.iterations):
+        if iteration == solver.cull and 0 < solver.keep < runs:
+            rank = f.reshape(-1, runs).argsort(dim=1, stable=True).argsort(dim=1, stable=True).flatten()
+            active &= rank < solver.keep
         rows = torch.nonzero(active).flatten()
         if len(rows) == 0:
             break

@@ -49,7 +49,7 @@ class PlanResult:
     straight_penalty: np.ndarray  # (B,)
     violation: np.ndarray  # (B,) max metres the EE is below the table limit over the waypoints (0: holds)
     iterations: np.ndarray  # (B,) iterations of the kept run (one objective evaluation each, plus one)
-    restart: np.ndarray  # (B,) the kept run: 0 the straight line, r > 0 the r-th random restart
+    restart: np.ndarray  # (B,) the kept run: 0 the straight line (or seed), then lifted starts, then random ones
 
 
 @dataclass
@@ -203,31 +203,35 @@ class Planner(Generic[CostT]):
             raise KinematicsError(msg)
         group = self._groups(groups, len(start))
         own = None if weights is None else self._weights(weights, len(start))
-        runs = solver.restarts + 1
+        runs = solver.starts + solver.restarts
         pairs, inner_count = len(start), self.problem.knots - 2
         straight = straight_line(start, goal, self.problem.knots)
         first = straight if seed is None else self._seed(seed, pairs)
         initial = first[:, 1:-1].unsqueeze(1).expand(pairs, runs, inner_count, self.joints).clone()
+        for level in range(1, solver.starts):
+            initial[:, level] = self._lifted(first[:, 1:-1], level * solver.lift)
         if solver.restarts:
             noise = np.random.default_rng(solver.seed).normal(
                 0.0, solver.restart_scale, (pairs, solver.restarts, inner_count, self.joints)
             )
-            initial[:, 1:] += torch.as_tensor(noise, dtype=self.dtype)
+            initial[:, solver.starts :] += torch.as_tensor(noise, dtype=self.dtype)
         flat_start = start.repeat_interleave(runs, 0)
         flat_goal = goal.repeat_interleave(runs, 0)
         flat_group = None if group is None else group.repeat_interleave(runs, 0)
         flat_weights = None if own is None else own.repeat_interleave(runs, 0)
         inner = initial.reshape(pairs * runs, -1)
+        chunk = max(1, solver.chunk // runs) * runs  # a pair's runs share a chunk (they are culled together)
         parts = [
             self._solve(
-                flat_start[i : i + solver.chunk],
-                flat_goal[i : i + solver.chunk],
-                inner[i : i + solver.chunk],
+                flat_start[i : i + chunk],
+                flat_goal[i : i + chunk],
+                inner[i : i + chunk],
                 solver,
-                None if flat_group is None else flat_group[i : i + solver.chunk],
-                None if flat_weights is None else flat_weights[i : i + solver.chunk],
+                runs,
+                None if flat_group is None else flat_group[i : i + chunk],
+                None if flat_weights is None else flat_weights[i : i + chunk],
             )
-            for i in range(0, len(inner), solver.chunk)
+            for i in range(0, len(inner), chunk)
         ]
         x, total, iterations = (torch.cat([part[n] for part in parts]) for n in range(3))
         best = total.reshape(pairs, runs).argmin(1)
@@ -291,6 +295,22 @@ class Planner(Generic[CostT]):
             raise KinematicsError(msg)
         return torch.as_tensor(array, dtype=self.dtype)
 
+    def _lifted(self, inner: torch.Tensor, height: float) -> torch.Tensor:
+        """Inner knots (P, I, J) moved toward an end effector ``height`` m higher: three Gauss-Newton steps on
+        its z along the gradient of z in joint space (a start over the table and the objects; most knots land
+        on the height, some far from it where the gradient is small, which only makes the start different)."""
+        q = inner.reshape(-1, self.joints).to(torch.float64)
+        with torch.no_grad():
+            target = self.model.frames(q, [self.model.ee_frame])[1][:, 0, 2] + height
+        for _ in range(3):
+            q = q.detach().requires_grad_(True)
+            with torch.enable_grad():
+                z = self.model.frames(q, [self.model.ee_frame])[1][:, 0, 2]
+                (gradient,) = torch.autograd.grad(z.sum(), q)
+            step = (target - z.detach()) / (gradient * gradient).sum(1).clamp(min=1e-6)
+            q = q.detach() + step.unsqueeze(1) * gradient
+        return q.reshape(inner.shape).to(self.dtype)
+
     def _violation(self, waypoints: torch.Tensor) -> np.ndarray:
         """Max metres below the table limit over the waypoints, per trajectory, from float64 kinematics."""
         if self.problem.table_limit is None:
@@ -306,6 +326,7 @@ class Planner(Generic[CostT]):
         goal: torch.Tensor,
         inner: torch.Tensor,
         solver: Solver,
+        runs: int,
         group: torch.Tensor | None = None,
         weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -331,5 +352,5 @@ class Planner(Generic[CostT]):
                     known = known + 2.0 * weight * rows_j.transpose(1, 2) @ rows_j
             return total.detach().double(), grad.double(), known.double()
 
-        x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver)
+        x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver, runs)
         return x.to(self.dtype), f, iterations

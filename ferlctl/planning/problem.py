@@ -86,25 +86,42 @@ class Problem:
 @dataclass(frozen=True)
 class Solver:
     """How to solve: iterations (one evaluation each), step cap and first step (rad), stopping tolerances,
-    random restarts (normal noise of ``restart_scale`` rad on the inner knots), problems per batch."""
+    structured starts (the straight line, then lifted ones), random restarts (normal noise of
+    ``restart_scale`` rad on the inner knots), culling (after ``cull`` iterations each pair keeps its
+    ``keep`` best runs; 0 keeps all), problems per batch. The defaults are the authors' single start."""
 
     iterations: int = 50
     max_step: float = 1.0
     first_step: float = 0.1
     ftol: float = 1e-9
     gtol: float = 1e-6
+    starts: int = 1
+    lift: float = 0.25
     restarts: int = 0
     restart_scale: float = 1.0
+    keep: int = 0
+    cull: int = 10
     seed: int = 0
     chunk: int = 4096
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.restarts < 0 or self.chunk < 1:
-            msg = f"iterations {self.iterations}, restarts {self.restarts}, chunk {self.chunk}: out of range"
+        if min(self.iterations, self.restarts, self.keep, self.cull) < 0 or self.chunk < 1 or self.starts < 1:
+            msg = (
+                f"iterations {self.iterations}, starts {self.starts}, restarts {self.restarts}, keep {self.keep}, "
+                f"cull {self.cull}, chunk {self.chunk}: out of range"
+            )
             raise UsageError(msg)
         if not (self.max_step > 0 and self.first_step > 0 and self.restart_scale >= 0):
             msg = "max_step and first_step must be positive, restart_scale not negative"
             raise UsageError(msg)
+
+
+#: The authors' setting: 50 iterations from the straight line alone.
+AUTHORS = Solver()
+#: ``plan``'s and evaluate-reward's default: the straight line, two lifted starts and three random ones,
+#: each pair keeping its two best after 10 iterations, 70 in all (on 100 pairs of tasks 1 and 3, 0.95 and
+#: 0.93 of the best known improvement over the straight line, against the authors' 0.89 and 0.87).
+PLAN = Solver(iterations=70, starts=3, restarts=3, keep=2, cull=10)
 
 
 def straight_line(starts: torch.Tensor, goals: torch.Tensor, count: int) -> torch.Tensor:

@@ -45,9 +45,17 @@ if TYPE_CHECKING:
 IRL_TERM = "irl"
 
 
+#: The induced plans' solver: the authors' 50 iterations, a problem leaving once a step gains less than
+#: 1e-5 of its cost (warm-started plans start near their optimum and leave after about 14 iterations).
+INDUCED = Solver(ftol=1e-5)
+
+
 @dataclass(frozen=True)
 class MaxEntOptions:
-    """The MaxEnt loop: iterations, induced samples per pair and how they are drawn, the planner's solver."""
+    """The MaxEnt loop: iterations, induced samples per pair and how they are drawn, the planner's solver, and
+    whether each iteration's optimum starts from the previous iteration's (``warm``; the authors' start from
+    the straight line every time, as these defaults do; :func:`warm_maxent` is ME-IRL's). The IRL cost moves
+    little per iteration, so a warm start converges in a few solver iterations instead of running all."""
 
     iterations: int = 50
     samples: int = 1
@@ -55,6 +63,7 @@ class MaxEntOptions:
     spread: float = 0.5
     solver: Solver = field(default_factory=Solver)
     seed: int = 0
+    warm: bool = False
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -64,6 +73,12 @@ class MaxEntOptions:
         if not (math.isfinite(self.spread) and self.spread >= 0):
             raise UsageError("must be finite and not negative", parameter="spread", value=self.spread)
         object.__setattr__(self, "sampling", Sampling(self.sampling))
+
+
+def warm_maxent(**options: Any) -> MaxEntOptions:
+    """ME-IRL's loop: induced optima warm-started from the previous iteration's, solved by ``INDUCED`` (10
+    seeds x 10 demonstrations: about half the planning time of cold starts, and lower induced costs)."""
+    return MaxEntOptions(**{"warm": True, "solver": INDUCED, **options})
 
 
 @dataclass(frozen=True)
@@ -94,23 +109,30 @@ class GroupedCost(torch.nn.Module):
 
 
 def induced(
-    planner: Planner[RewardCost], runs: Sequence[Run], options: MaxEntOptions, generators: Sequence[np.random.Generator]
-) -> list[np.ndarray]:
+    planner: Planner[RewardCost],
+    runs: Sequence[Run],
+    options: MaxEntOptions,
+    generators: Sequence[np.random.Generator],
+    previous: np.ndarray | None = None,
+) -> tuple[list[np.ndarray], np.ndarray]:
     """Per run, (P, S, N, J) trajectories induced by the planner's current cost, S = ``options.samples``
-    per pair; every run's pairs are planned in one batch (run r under member r of the grouped cost)."""
+    per pair; every run's pairs are planned in one batch (run r under member r of the grouped cost). The
+    optimum (sample 0) starts from ``previous`` knots (every run's pairs, (sum P, K, J)) when given, else
+    from the straight line; its knots are returned too, to warm-start the next iteration."""
     samples = options.samples
     sizes = [len(run.demos.ids) for run in runs]
     starts = np.concatenate([run.demos.starts for run in runs])
     goals = np.concatenate([run.demos.goals for run in runs])
     groups = np.repeat(np.arange(len(runs)), sizes)
     if samples == 1 or options.sampling is Sampling.noise:
-        waypoints = planner.plan(starts, goals, options.solver, groups=groups).waypoints
+        plan = planner.plan(starts, goals, options.solver, seed=previous, groups=groups)
+        waypoints = plan.waypoints
         result = []
         for part, generator in zip(np.split(waypoints, np.cumsum(sizes)[:-1]), generators, strict=True):
             tiled = np.repeat(part[:, None], samples, 1)
             tiled[:, 1:, 1:-1] += generator.normal(0.0, options.spread, tiled[:, 1:, 1:-1].shape)  # 0: the optimum
             result.append(tiled)
-        return result
+        return result, plan.knots
     knots = []
     for run, generator in zip(runs, generators, strict=True):
         start, goal = np.repeat(run.demos.starts, samples, 0), np.repeat(run.demos.goals, samples, 0)
@@ -119,15 +141,19 @@ def induced(
         shake[:, 0] = 0.0  # sample 0 starts from the straight line, as the authors' single sample
         shake[:, :, [0, -1]] = 0.0
         knots.append(line + shake.reshape(line.shape))
+    seeds = np.concatenate(knots).reshape(len(starts), samples, *knots[0].shape[1:])
+    if previous is not None:
+        seeds[:, 0] = previous
     plan = planner.plan(
         np.repeat(starts, samples, 0),
         np.repeat(goals, samples, 0),
         replace(options.solver, restarts=0),
-        seed=np.concatenate(knots),
+        seed=seeds.reshape(-1, *seeds.shape[2:]),
         groups=np.repeat(groups, samples),
     )
     flat = plan.waypoints.reshape(len(starts), samples, *plan.waypoints.shape[1:])
-    return list(np.split(flat, np.cumsum(sizes)[:-1]))
+    optima = plan.knots.reshape(len(starts), samples, *plan.knots.shape[1:])[:, 0]
+    return list(np.split(flat, np.cumsum(sizes)[:-1])), optima
 
 
 def states_of(builder: RawStateBuilder, objects: Objects, waypoints: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
@@ -164,8 +190,10 @@ def maxent_loop(
     objects = shared_objects(runs)
     losses: list[list[float]] = [[] for _ in runs]
     progress.start(label, options.iterations)
+    previous = None
     for _ in range(options.iterations):
-        samples = induced(planner, runs, options, generators)
+        samples, optima = induced(planner, runs, options, generators, previous)
+        previous = optima if options.warm else None
         for r, (sampled, generator) in enumerate(zip(samples, generators, strict=True)):
             states = states_of(planner.builder, objects, sampled, planner.dtype)
             losses[r].append(float(np.mean([update(r, int(j), states[j]) for j in generator.permutation(len(states))])))
@@ -197,7 +225,7 @@ class IrlOptions:
     layers: int = 2
     units: int = 128
     subspace: tuple[str, ...] = ("positions",)
-    maxent: MaxEntOptions = field(default_factory=MaxEntOptions)
+    maxent: MaxEntOptions = field(default_factory=warm_maxent)
 
     def __post_init__(self) -> None:
         if not (self.lr > 0 and self.weight_decay >= 0):

@@ -15,7 +15,7 @@ from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
 from ferlctl.planning.optimizer import Planner
 from ferlctl.planning.pairs import generate_pairs, read_pairs, write_pairs
-from ferlctl.planning.problem import TABLE_LIMIT, Problem, Solver
+from ferlctl.planning.problem import AUTHORS, PLAN, TABLE_LIMIT, Problem, Solver
 from ferlctl.planning.trajectories import read_trajectories, write_trajectories
 from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.terms import make_reward, make_term
@@ -117,6 +117,39 @@ def test_problems_do_not_couple_in_a_batch(model: RobotModel, task_planner: Plan
     alone = planner.plan(pairs.starts[2:3], pairs.goals[2:3], Solver(iterations=20))
     np.testing.assert_allclose(together.knots[2], alone.knots[0], atol=1e-8)
     assert together.iterations[2] == alone.iterations[0]
+
+
+def test_starts_of_a_pair_are_culled_together_and_never_couple_with_other_pairs(model: RobotModel) -> None:
+    pairs = generate_pairs(model, 4, seed=2)
+    planner = reward_planner(make_reward([make_term(f, w) for f, w in TASK]), OBJECTS, model=model, dtype=torch.float64)
+    solver = Solver(iterations=20, starts=3, keep=1, cull=5)
+    together = planner.plan(pairs.starts, pairs.goals, solver)
+    alone = planner.plan(pairs.starts[1:2], pairs.goals[1:2], solver)
+    np.testing.assert_allclose(together.knots[1], alone.knots[0], atol=1e-8)
+    culled = planner.plan(pairs.starts, pairs.goals, Solver(iterations=20, starts=3, keep=1, cull=0))
+    np.testing.assert_array_equal(culled.restart, np.zeros(4))  # at 0 iterations the straight line is cheapest
+
+
+def test_lifted_starts_raise_the_end_effector_over_the_straight_line(model: RobotModel, task_planner: Planner) -> None:
+    pairs = generate_pairs(model, 5, seed=1)
+    line = torch.as_tensor(
+        np.linspace(0, 1, 5)[None, 1:-1, None] * (pairs.goals - pairs.starts)[:, None] + pairs.starts[:, None]
+    )
+    lifted = task_planner._lifted(line.float(), 0.25)
+    rise = ee_z(model, lifted.double().numpy()) - ee_z(model, line.numpy())
+    assert np.median(rise) == pytest.approx(0.25, abs=0.01)  # three Gauss-Newton steps: most land on it
+    assert (rise > 0).mean() > 0.8
+
+
+def test_the_default_plans_better_than_the_authors_setting(model: RobotModel, task_planner: Planner) -> None:
+    pairs = generate_pairs(model, 12, seed=0)
+    default = task_planner.plan(pairs.starts, pairs.goals, PLAN)
+    authors = task_planner.plan(pairs.starts, pairs.goals, AUTHORS)
+    assert (default.violation == 0).all()
+    assert (
+        default.objective.sum()
+        < authors.objective.sum() - 0.02 * (authors.straight_objective - authors.objective).sum()
+    )
 
 
 def test_per_pair_weights_plan_each_pair_as_its_own_reward(model: RobotModel) -> None:

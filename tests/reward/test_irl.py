@@ -23,6 +23,7 @@ from ferlctl.reward.irl import (
     deep_maxent_irl,
     deep_maxent_irl_runs,
     maxent_step,
+    warm_maxent,
     write_irl_rewards,
 )
 from ferlctl.reward.irl_network import IrlCost, IrlNetwork, known_terms, load_irl
@@ -104,7 +105,7 @@ def test_runs_trained_side_by_side_equal_runs_trained_alone() -> None:
     demos = _planned({"table": 10, "laptop": 10}, 4, seed=3)
     runs = [Run(0, demos.subset([0, 1])), Run(5, demos.subset([1, 2, 3]))]
     solver = Solver(iterations=8)
-    irl = IrlOptions(units=16, maxent=MaxEntOptions(iterations=2, samples=2, solver=solver))
+    irl = IrlOptions(units=16, maxent=warm_maxent(iterations=3, samples=2, solver=solver))  # warm-started
     together = deep_maxent_irl_runs(runs, ["table"], model=MODEL, options=irl)
     weights = WeightOptions(maxent=MaxEntOptions(iterations=3, solver=solver))
     learned = learn_weights_runs(runs, ["table", "laptop"], model=MODEL, options=weights)
