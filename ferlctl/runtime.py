@@ -13,12 +13,14 @@ one complete output is in place, and the next run restores or clears what a kill
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import fcntl
 import os
 import select
 import shutil
 import signal
 import sys
+import threading
 import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -103,12 +105,16 @@ def run_forked(
     """
     children: dict[int, tuple[int, int]] = {}  # read fd -> (task, pid)
     buffers: dict[int, bytearray] = {}
+    parent = os.getpid()
+    lifeline, held = os.pipe()  # the parent alone keeps ``held`` open: its end is the parent's death
     try:
         for task, work in enumerate(tasks):
             read_fd, write_fd = os.pipe()
             pid = os.fork()
             if pid == 0:  # the child: never returns
                 os.close(read_fd)
+                os.close(held)
+                _die_with(parent, lifeline)
                 _child(work, write_fd)
             os.close(write_fd)
             children[read_fd] = (task, pid)
@@ -142,12 +148,52 @@ def run_forked(
                 os.kill(pid, signal.SIGKILL)
                 os.waitpid(pid, 0)
                 os.close(fd)
+        os.close(lifeline)
+        os.close(held)
+
+
+def _die_with(parent: int, lifeline: int) -> None:
+    """Make this forked child die with ``parent``, however the parent ends (SIGKILL included): a worker never
+    outlives the run it works for. Linux: the kernel sends SIGKILL when the parent exits (``PR_SET_PDEATHSIG``),
+    and a parent gone before that was set is seen at once (the child was re-parented). Elsewhere, or where
+    prctl is refused: a thread waits on ``lifeline``, whose other end only the parent holds, and ends the child
+    when it reads end-of-file."""
+    if _parent_death_signal():
+        os.close(lifeline)
+    else:
+        threading.Thread(target=_await_eof, args=(lifeline,), daemon=True).start()
+    if os.getppid() != parent:  # the parent died between fork and here
+        os._exit(1)
+
+
+def _parent_death_signal() -> bool:
+    """Ask Linux to SIGKILL this process when its parent exits; False where that cannot be asked."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+#: ``prctl`` option (linux/prctl.h): the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def _await_eof(fd: int) -> NoReturn:
+    """Block until ``fd`` reads end-of-file (every writer gone: the parent died), then end the process."""
+    while os.read(fd, 1):
+        pass
+    os._exit(1)
 
 
 def _child(work: Callable[[Callable[[], None]], bytes], fd: int) -> NoReturn:
     """A forked child's whole life: run the task, write ticks and the outcome to ``fd``, leave."""
     code = 0
-    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C: the parent reports it and reaps the children
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the parent reports a signal and reaps the children;
+        if signal.getsignal(signum) is not signal.SIG_IGN:  # one ignored since the run began stays ignored
+            signal.signal(signum, signal.SIG_DFL)
     # Fresh stdio objects: a parent thread (a progress bar) may have held the old ones' locks at fork time.
     sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115 -- lives as long as the child
     sys.stderr = open(2, "w", closefd=False)  # noqa: SIM115

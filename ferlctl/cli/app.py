@@ -9,7 +9,7 @@ from __future__ import annotations
 import signal
 import sys
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from typer.core import TyperArgument, TyperCommand
@@ -131,6 +131,9 @@ def main() -> None:
     try:
         app()  # standalone: usage errors exit 2 with click's message
     except SystemExit as done:
+        stop = _interruption(done)  # typer turns a signal inside a command into a silent exit 130
+        if stop is not None:
+            _stopped(stop)
         if done.code in (0, None):
             display.flush_success_notes()
         raise
@@ -140,9 +143,22 @@ def main() -> None:
     except OSError as err:  # a path the system refuses (a 256-character name): one line like any other error
         display.error(f"{err.filename}: {err.strerror or err}" if err.filename else f"{err.strerror or err}")
         sys.exit(1)
-    except Terminated:
-        display.error("terminated; nothing was written")
-        sys.exit(128 + signal.SIGTERM)
-    except KeyboardInterrupt:
-        display.error("interrupted; nothing was written")
-        sys.exit(128 + signal.SIGINT)
+    except KeyboardInterrupt as stop:
+        _stopped(stop)
+
+
+def _interruption(err: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM an exit was raised for (found along its causes), if any."""
+    seen: BaseException | None = err
+    while seen is not None and not isinstance(seen, KeyboardInterrupt):
+        seen = seen.__cause__ or seen.__context__
+    return seen
+
+
+def _stopped(stop: KeyboardInterrupt) -> NoReturn:
+    """End a run a signal stopped, as the shell expects: one line, 143 for SIGTERM, 130 for Ctrl-C."""
+    from ferlctl.cli import display
+
+    terminated = isinstance(stop, Terminated)
+    display.error(f"{'terminated' if terminated else 'interrupted'}; nothing was written")
+    sys.exit(128 + (signal.SIGTERM if terminated else signal.SIGINT))

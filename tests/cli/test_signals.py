@@ -1,4 +1,5 @@
-"""Signals end a run as the shell expects: SIGTERM 143, SIGINT 130, nothing written; an ignored SIGTERM stays so."""
+"""Signals end a run as the shell expects: SIGTERM 143, SIGINT 130, nothing written, no worker left; an ignored
+signal stays so, in the workers too; a SIGKILLed run takes its workers with it."""
 
 from __future__ import annotations
 
@@ -11,36 +12,98 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import run_cli
+
 #: Long enough that the run is still training when the signal arrives (it is never waited out).
 LONG = ("--subspace", "positions", "--epochs", "100000")
 
 
-def _start(args: list[str], *, ignore_term: bool = False) -> subprocess.Popen[str]:
+def _start(args: list[str], *, ignore_term: bool = False, ignore_int: bool = False) -> subprocess.Popen[str]:
+    """ferlctl in its own process group (so a signal can go to it and its workers, as a terminal's Ctrl-C does)."""
+    ignored = [s for s, on in ((signal.SIGTERM, ignore_term), (signal.SIGINT, ignore_int)) if on]
+
     def ignore() -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        for signum in ignored:
+            signal.signal(signum, signal.SIG_IGN)
 
     return subprocess.Popen(
         [sys.executable, "-m", "ferlctl", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=ignore if ignore_term else None,  # noqa: PLW1509 - the child only sets a disposition
+        start_new_session=True,
+        preexec_fn=ignore if ignored else None,  # noqa: PLW1509 - the child only sets a disposition
     )
+
+
+def _mask(pid: int, field: str) -> int:
+    """A signal mask of a process from /proc (``SigCgt``: caught, ``SigIgn``: ignored); 0 once it is gone."""
+    try:
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0
+    return next((int(line.split()[1], 16) for line in lines if line.startswith(f"{field}:")), 0)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` still runs (a zombie waiting for its reaper has ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (FileNotFoundError, ProcessLookupError, IndexError):
+                continue
+            if ppid == pid and _alive(int(entry.name)):
+                found.append(int(entry.name))
+    return found
+
+
+def _wait_for_workers(proc: subprocess.Popen[str], count: int) -> list[int]:
+    """The run's worker processes, once ``count`` of them train (polled within a bound)."""
+    deadline = time.monotonic() + 120
+    while len(workers := _children(proc.pid)) < count:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run never started its workers"
+    return workers
+
+
+def _wait_gone(pids: list[int]) -> list[int]:
+    """The pids still running after they were given a bound to end in (killed processes end at once)."""
+    deadline = time.monotonic() + 60
+    while (left := [p for p in pids if _alive(p)]) and time.monotonic() < deadline:
+        pass
+    return left
 
 
 def _catches(pid: int, signum: int) -> bool:
     """Whether the process has installed a handler for ``signum`` (its caught-signals mask in /proc)."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("SigCgt:"):
-            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
-    return False
+    return bool(_mask(pid, "SigCgt") >> (signum - 1) & 1)
 
 
-def _wait_until_catching(proc: subprocess.Popen[str], signum: int) -> None:
+def _loaded(pid: int, library: str) -> bool:
+    """Whether the process has mapped ``library`` (a command imports torch only once it runs)."""
+    try:
+        return library in Path(f"/proc/{pid}/maps").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+def _wait_until_training(proc: subprocess.Popen[str]) -> None:
+    """Until the command runs (its handler installed, torch loaded): a signal then lands inside it."""
     deadline = time.monotonic() + 120
-    while not _catches(proc.pid, signum):  # an observable condition, polled within a bound
+    while not (_catches(proc.pid, signal.SIGTERM) and _loaded(proc.pid, "libtorch_cpu")):  # polled within a bound
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the run never installed its handler"
+        assert time.monotonic() < deadline, "the run never started training"
 
 
 @pytest.mark.parametrize(
@@ -51,12 +114,11 @@ def test_a_signal_mid_training_exits_as_the_shell_expects_and_writes_nothing(
 ) -> None:
     output = tmp_path / "feature"
     proc = _start(["learn-feature", str(chain["states"]), *LONG, "-o", str(output)])
-    _wait_until_catching(proc, signal.SIGTERM)  # main is running: its handler is what ferlctl installs
+    _wait_until_training(proc)
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err
-    assert word in err
-    assert "Traceback" not in err
+    assert err.strip() == f"error: {word}; nothing was written"  # one line, also when typer had it first
     assert sorted(os.listdir(tmp_path)) == []  # no output, no temporary left behind
 
 
@@ -74,3 +136,51 @@ def test_an_ignored_sigterm_stays_ignored(chain: dict[str, Path], tmp_path: Path
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert (output / "feature.json").is_file()
+
+
+ENSEMBLE = ("--seeds", "0-1", "--jobs", "2")
+
+
+def test_a_killed_run_takes_its_workers_with_it_and_leaves_nothing(chain: dict[str, Path], tmp_path: Path) -> None:
+    output = tmp_path / "ens"
+    proc = _start(["learn-feature", str(chain["states"]), *LONG, *ENSEMBLE, "-o", str(output)])
+    workers = _wait_for_workers(proc, 2)
+    os.kill(proc.pid, signal.SIGKILL)  # no handler runs: only the kernel can end the workers now
+    proc.communicate(timeout=120)
+    assert _wait_gone(workers) == []
+    assert sorted(os.listdir(tmp_path)) == []  # the workers never write: nothing to finish, nothing half-made
+    again = run_cli("learn-feature", chain["states"], "--subspace", "positions", "--epochs", "1", "-o", output)
+    assert again.code == 0, again.stderr
+    assert sorted(os.listdir(tmp_path)) == ["ens"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_to_an_ensemble_ends_its_workers_too(
+    chain: dict[str, Path], tmp_path: Path, signum: int, code: int
+) -> None:
+    output = tmp_path / "ens"
+    proc = _start(["learn-feature", str(chain["states"]), *LONG, *ENSEMBLE, "-o", str(output)])
+    workers = _wait_for_workers(proc, 2)
+    os.killpg(proc.pid, signum)  # the whole group, as a terminal's Ctrl-C or `kill -- -PGID`
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err  # the workers end silently; the parent says it in one line
+    assert len(err.strip().splitlines()) == 1, err
+    assert _wait_gone(workers) == []
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+@pytest.mark.slow
+def test_signals_a_background_job_ignores_stay_ignored_in_its_workers(chain: dict[str, Path], tmp_path: Path) -> None:
+    output = tmp_path / "ens"
+    args = ["learn-feature", str(chain["states"]), "--subspace", "positions", "--epochs", "300", *ENSEMBLE]
+    proc = _start([*args, "-o", str(output)], ignore_term=True, ignore_int=True)
+    workers = _wait_for_workers(proc, 2)
+    both = 1 << (signal.SIGINT - 1) | 1 << (signal.SIGTERM - 1)
+    assert all(_mask(pid, "SigIgn") & both == both for pid in workers)  # inherited, not reset to the default
+    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert sorted(p.name for p in output.iterdir()) == ["seed-0", "seed-1"]
