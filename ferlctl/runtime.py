@@ -89,6 +89,28 @@ def ensemble_compute(threads: int | None, jobs: int | None, members: int) -> tup
     return jobs, threads
 
 
+def memory() -> int:
+    """Bytes of memory this process could ever have: the machine's physical memory, or its cgroup's limit
+    (a container, a Slurm job) when that is lower."""
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    with contextlib.suppress(OSError, ValueError):
+        total = min(total, int(Path("/sys/fs/cgroup/memory.max").read_text().strip()))  # "max": no limit
+    return total
+
+
+def ensure_fits(count: int, per_item: int, what: str, *, parameter: str) -> None:
+    """Refuse, before anything is allocated, ``count`` items of ``per_item`` bytes each that cannot fit in
+    :func:`memory`; ``what`` names the items ("test states"). An absurd size is one line at once, not minutes
+    of work and an out-of-memory kill."""
+    have = memory()
+    if count * per_item > have:
+        msg = (
+            f"{count:,} {what} need {count * per_item / 1e9:,.1f} GB; "
+            f"at most {have // per_item:,} fit in the memory this machine has ({have / 1e9:,.1f} GB)"
+        )
+        raise UsageError(msg, parameter=parameter, value=count)
+
+
 def run_forked(
     tasks: Sequence[Callable[[Callable[[], None]], bytes]],
     on_tick: Callable[[int], None],

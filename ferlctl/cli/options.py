@@ -72,6 +72,8 @@ def parse_floats(text: str | None, parameter: str) -> tuple[float, ...] | None:
 
 #: Largest seed numpy and torch both take.
 MAX_SEED = 2**32 - 1
+#: The most members one run trains (the paper's ensembles have 10; each member is a network to train).
+MAX_MEMBERS = 10_000
 
 
 def seed_value(seed: int) -> int:
@@ -94,6 +96,8 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             lo, _, hi = part.partition("-")
             if hi and int(hi) < int(lo):
                 raise UsageError(f"the range {part} runs backwards", parameter="seeds", value=text)
+            if len(seeds) + (int(hi) - int(lo) + 1 if hi else 1) > MAX_MEMBERS:
+                raise UsageError(f"at most {MAX_MEMBERS} seeds (members) in one run", parameter="seeds", value=text)
             seeds += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
     except ValueError:
         raise UsageError("use 0, 0,3,5 or 0-9", parameter="seeds", value=text) from None

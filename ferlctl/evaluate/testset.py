@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from ferlctl import runtime
 from ferlctl.errors import UsageError
 from ferlctl.kinematics.layout import RawStateBuilder, StateLayout
 from ferlctl.kinematics.states import StatesResult, states_document, states_table
@@ -16,6 +17,11 @@ from ferlctl.vocabulary import Precision
 if TYPE_CHECKING:
     from ferlctl.kinematics.model import RobotModel
     from ferlctl.scene import Objects
+
+
+#: Peak memory per state and raw-state column while a test set is drawn and tabled (measured 17 bytes: the
+#: float64 states, the kinematics' temporaries and the table; taken with a margin).
+BYTES_PER_COLUMN = 32
 
 
 def make_testset(
@@ -29,6 +35,8 @@ def make_testset(
     if count < 1:
         raise UsageError("a test set needs at least one state", parameter="count", value=count)
     builder = RawStateBuilder(model, list(objects))
+    per_state = BYTES_PER_COLUMN * len(builder.layout.columns) * (2 if above_table else 1)  # draws twice as many
+    runtime.ensure_fits(count, per_state, "test states", parameter="count")
     positions = np.array([objects[n] for n in objects], dtype=np.float64).reshape(len(objects), 3)
     draw = rng(seed)
     z_column = builder.layout.columns.index(f"{model.ee_frame}.z")

@@ -20,8 +20,9 @@ import numpy as np
 import torch
 
 from ferlctl.artefacts import atomic_path
-from ferlctl.errors import ArtefactError, UsageError
+from ferlctl.errors import ArtefactError
 from ferlctl.groundtruth import evaluate_gt
+from ferlctl.inputs import read_user_text
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -75,14 +76,7 @@ def write_ratings(path: Path, ratings: list[Rating], provenance: dict[str, Any])
 
 def read_ratings(path: Path) -> list[Rating]:
     """Ratings from a CSV (``#`` lines skipped); one-line errors name the file and line."""
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        msg = f"{path}: no such ratings file"
-        raise UsageError(msg) from None
-    except (OSError, UnicodeDecodeError) as err:
-        msg = f"{path}: unreadable ratings file ({err})"
-        raise ArtefactError(msg) from None
+    text = read_user_text(path, "ratings file", error=ArtefactError)  # bounded, UTF-8, never a device or FIFO
     lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if not line.lstrip().startswith("#")]
     reader = csv.reader(io.StringIO("\n".join(line for _, line in lines)))
     try:  # a quoted cell may span lines: each row is numbered by the file line it ends on

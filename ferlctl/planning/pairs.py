@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 import torch
 
+from ferlctl import runtime
 from ferlctl.artefacts import read_table, write_table
 from ferlctl.errors import ArtefactError, KinematicsError, UsageError
 from ferlctl.planning.problem import JOINT_CONVENTION, TABLE_LIMIT
@@ -81,6 +82,11 @@ def pairs_from_arrays(model: RobotModel, starts: np.ndarray, goals: np.ndarray, 
     return Pairs(s, g, list(model.joint_names), distance)
 
 
+#: Peak memory per pair while pairs are drawn and checked (measured 1.9 kB for 7 joints: both ends' kinematics,
+#: with a margin).
+BYTES_PER_PAIR = 4096
+
+
 def generate_pairs(
     model: RobotModel,
     count: int,
@@ -95,6 +101,7 @@ def generate_pairs(
     if count < 1:
         msg = f"count {count}: generate at least one pair"
         raise UsageError(msg)
+    runtime.ensure_fits(count, BYTES_PER_PAIR, "start-goal pairs", parameter="count")
     if not (math.isfinite(min_distance) and min_distance >= 0 and math.isfinite(low) and high > low):
         msg = f"min_distance {min_distance}, joint range [{low}, {high}): need min_distance >= 0 and high > low"
         raise UsageError(msg)

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ferlctl.errors import RecordingError, UsageError
+from ferlctl.errors import RecordingError
+from ferlctl.inputs import read_user_text
 from ferlctl.recordings.recording import EARLIEST, LATEST
 from ferlctl.scene import Objects, parse_objects
 from ferlctl.vocabulary import Order
@@ -150,17 +152,20 @@ def from_annotations(
     return segments, dropped
 
 
+#: The most traces a segments CSV may list (a teaching session has tens; each trace becomes a table row group).
+MAX_SEGMENTS = 100_000
+
+
 def from_csv(path: Path, times: np.ndarray, losses: Sequence[Loss] = ()) -> tuple[list[Segment], list[int]]:
     """Traces from ``trace,start_ns,end_ns[,start_label,end_label][,<obj>_x,<obj>_y,<obj>_z...]``.
 
     After damage (``losses``), rows whose span a loss may have touched are dropped and listed.
     """
-    try:
-        with path.open(newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except FileNotFoundError:
-        msg = f"{path}: no such segments file"
-        raise UsageError(msg) from None
+    text = read_user_text(path, "segments file", error=RecordingError)  # bounded, UTF-8, never a device
+    rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    if len(rows) > MAX_SEGMENTS:
+        msg = f"{path}: {len(rows):,} segments, more than one recording's traces can be ({MAX_SEGMENTS:,} at most)"
+        raise RecordingError(msg)
     if not rows or not {"trace", "start_ns", "end_ns"} <= set(rows[0]):
         msg = f"{path}: a segments CSV needs the columns trace,start_ns,end_ns"
         raise RecordingError(msg)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ferlctl.artefacts import read_table
 from ferlctl.errors import FeatureError, KinematicsError, UsageError
+from ferlctl.inputs import read_user_text
 from ferlctl.seeding import Stream, rng
 
 if TYPE_CHECKING:
@@ -106,11 +107,12 @@ def _objects(traces: list[dict[str, Any]], scene: Objects, path: Path) -> Object
 def read_strata(path: Path, demos: Demos) -> dict[int, str]:
     """A CSV ``demo,group`` naming each demonstration's group (e.g. the authors' known / unknown / both)."""
     import csv
+    import io
 
+    text = read_user_text(Path(path), "strata file")  # bounded, UTF-8, never a device or FIFO
     try:
-        with Path(path).open(newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as err:
         msg = f"{path}: unreadable strata file ({err})"
         raise UsageError(msg, parameter="strata") from None
     strata: dict[int, str] = {}

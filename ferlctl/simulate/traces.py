@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from ferlctl import runtime
 from ferlctl.errors import UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
@@ -248,6 +249,11 @@ class SimulatedRecording:
     objects: list[Objects]  # where the scene's objects were in each trace (as the annotations say)
 
 
+#: Memory a simulated state may take until its recording is written (its angles, kinematics and message,
+#: with a margin): a run that cannot fit is refused before it starts.
+BYTES_PER_STEP = 2048
+
+
 def simulate_recording(
     output: Path,
     model: RobotModel,
@@ -274,6 +280,7 @@ def simulate_recording(
     if starts is not None:  # an asked-for start: a few steps even where the feature is already low
         count = len(starts.q)
         style = replace(style, min_steps=max(style.min_steps, 2))
+    runtime.ensure_fits(count, style.max_steps * BYTES_PER_STEP, "simulated traces", parameter="count")
     placed = scene.trace_objects(count, seed) if scene else [{}] * count  # the scene's per_trace moves objects
     q = starts.q if starts is not None else None
     traces = simulate_traces(model, placed, gt, count, seed=seed, style=style, starts=q)  # high -> low
