@@ -6,6 +6,7 @@ Consoles never interpret markup: paths, topic names and parser messages come fro
 
 from __future__ import annotations
 
+import sys
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
@@ -14,12 +15,31 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextC
 from rich.table import Table
 from rich.text import Text
 
+from ferlctl.errors import FerlError
+
 if TYPE_CHECKING:
     from collections.abc import Iterable, Iterator, Sequence
 
+
+class _Results(Console):
+    """The results console (stdout): a write the system refuses (``> /dev/full``, a reader that went away) or
+    a closed stdout (``>&-``) is one error naming standard output, never a traceback or a silent loss."""
+
+    def _check_buffer(self) -> None:
+        if sys.stdout is None and self._buffer and self._buffer_index == 0:
+            del self._buffer[:]
+            raise FerlError("standard output is closed: the results have nowhere to go")
+        try:
+            super()._check_buffer()
+        except OSError as err:
+            del self._buffer[:]
+            msg = f"cannot write to standard output ({err.strerror or err})"
+            raise FerlError(msg) from None
+
+
 #: Messages, notes and progress (stderr), and results (stdout).
 console = Console(stderr=True, markup=False, highlight=False)
-out = Console(markup=False, highlight=False)
+out = _Results(markup=False, highlight=False)
 
 
 class ProgressBar:

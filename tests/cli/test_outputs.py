@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -120,3 +123,13 @@ def test_every_kind_of_artefact_can_be_rebuilt_in_place(chain: dict[str, Path], 
             result = run_cli(*args)
             assert result.code == 0, (args, result.stderr)
             assert ("replaced the existing" in result.stderr) == (attempt == 1), (args, result.stderr)
+
+
+def test_results_on_a_full_or_closed_stdout_are_one_line(chain: dict[str, Path]) -> None:
+    show = f"{shlex.quote(sys.executable)} -m ferlctl show {shlex.quote(str(chain['ensemble']))}"
+    for redirect, words in [("> /dev/full", "cannot write to standard output (No space left"), (">&-", "is closed")]:
+        done = subprocess.run(["bash", "-c", f"{show} {redirect}"], capture_output=True, text=True, check=False)
+        assert done.returncode == 1, done.stderr
+        assert done.stderr.startswith("error: "), done.stderr
+        assert words in done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1, done.stderr
