@@ -169,3 +169,32 @@ def test_small_cases_are_one_line(chain: dict[str, Path], tmp_path: Path) -> Non
     assert_user_error(run_cli("states", empty, "-o", tmp_path / "s.parquet"), 1, "no rows")
     assert not (tmp_path / "s.parquet").exists()
     assert pq.read_metadata(empty).num_rows == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["feature", "traces"])
+def test_two_writers_of_the_same_output_leave_one_whole(chain: dict[str, Path], tmp_path: Path, kind: str) -> None:
+    target = tmp_path / "out"
+    if kind == "feature":  # two seeds: different weights, so a mix of the two would not match its digest
+        commands = [("learn-feature", chain["states"], *LEARN, "--seeds", str(s), "-o", target) for s in (0, 1)]
+    else:  # different options: different traces
+        commands = [("ingest", chain["bag"], "--order", order, "-o", target) for order in ("increasing", "decreasing")]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "ferlctl", *map(str, c)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for c in commands
+    ]
+    outcomes = [(p.wait(timeout=300), p.communicate()[1]) for p in procs]
+    assert any(code == 0 for code, _ in outcomes), outcomes
+    for code, err in outcomes:  # a loser says why in one line
+        assert code == 0 or len(err.strip().splitlines()) == 1, err
+        assert "Traceback" not in err
+    if kind == "feature":
+        shown = run_cli("show", target)  # checks the weights against the digest feature.json records
+        assert shown.code == 0, shown.stderr
+        assert sorted(p.name for p in target.iterdir()) == ["feature.json", "weights.safetensors"]
+    else:
+        table, _ = read_table(target, "traces", ("dataset", "traces"))
+        assert table.num_rows == 79
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary or set-aside output left

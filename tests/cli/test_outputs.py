@@ -133,3 +133,27 @@ def test_results_on_a_full_or_closed_stdout_are_one_line(chain: dict[str, Path])
         assert done.stderr.startswith("error: "), done.stderr
         assert words in done.stderr
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_an_output_that_is_a_link_is_judged_by_what_it_points_at(chain: dict[str, Path], tmp_path: Path) -> None:
+    mine = tmp_path / "mine.parquet"
+    mine.write_bytes(b"the user's")
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "notes.txt").write_text("kept")
+    links = {
+        "to-input.parquet": (chain["traces"], "input"),  # the states would overwrite the traces they read
+        "to-mine.parquet": (mine, "did not write"),
+        "to-folder": (theirs, "did not write"),
+        "dangling.parquet": (tmp_path / "nothing", "broken link"),
+    }
+    before = {target: digest(target) for target, _ in links.values() if target.exists()}
+    for name, (target, words) in links.items():
+        (tmp_path / name).symlink_to(target)
+        assert_user_error(run_cli("states", chain["traces"], "-o", tmp_path / name), 1, name, words)
+        assert (tmp_path / name).is_symlink()
+    inside = tmp_path / "via"  # a link in the parent chain leads into the input's folder
+    inside.symlink_to(chain["traces"].parent)
+    assert_user_error(run_cli("states", chain["traces"], "-o", inside / "t.parquet"), 1, "input")
+    assert {target: digest(target) for target in before} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*links, "mine.parquet", "theirs", "via"])
