@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.cli.conftest import SCENE
 from tests.conftest import run_cli
 
 #: Long enough that the run is still training when the signal arrives (it is never waited out).
@@ -184,3 +185,46 @@ def test_signals_a_background_job_ignores_stay_ignored_in_its_workers(chain: dic
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     assert sorted(p.name for p in output.iterdir()) == ["seed-0", "seed-1"]
+
+
+@pytest.fixture(scope="module")
+def stages(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Inputs of the planning and IRL stages: a reward, two start-goal pairs, two simulated demonstrations."""
+    tmp = tmp_path_factory.mktemp("stages")
+    made = {"reward": tmp / "r.json", "pairs": tmp / "p.parquet", "demos": tmp / "d.parquet", "scene": SCENE}
+    runs = [
+        ("reward", "init", "--term", "table=1", "-o", made["reward"]),
+        ("pairs", "-n", "2", "-o", made["pairs"]),
+        ("simulate", "demos", "--task", "1", "--scene", SCENE, "-n", "2", "-o", tmp / "d.mcap"),
+        ("ingest", tmp / "d.mcap", "--kind", "demos", "-o", made["demos"]),
+    ]
+    for args in runs:
+        done = run_cli(*args)
+        assert done.code == 0, (args, done.stderr)
+    return made
+
+
+#: Stages that run long on these inputs (iterations never waited out): each is signalled once running.
+STAGES = {
+    "plan": ("plan", "{reward}", "--pairs", "{pairs}", "--iterations", "10000000"),
+    "irl": ("irl", "{demos}", "--known", "table", "--scene", "{scene}", "--iterations", "10000000"),
+    "learn-reward": ("learn-reward", "{demos}", "--feature", "table", "--scene", "{scene}", "--iterations", "10000000"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stage", sorted(STAGES))
+@pytest.mark.parametrize(
+    ("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")]
+)
+def test_every_long_stage_ends_on_a_signal_with_nothing_written(
+    stages: dict[str, Path], tmp_path: Path, stage: str, signum: int, code: int, word: str
+) -> None:
+    output = tmp_path / "out"
+    proc = _start([a.format(**stages) for a in STAGES[stage]] + ["-o", str(output)])
+    _wait_until_training(proc)
+    os.killpg(proc.pid, signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert err.strip() == f"error: {word}; nothing was written"
+    assert sorted(os.listdir(tmp_path)) == []
