@@ -135,6 +135,7 @@ def test_results_on_a_full_or_closed_stdout_are_one_line(chain: dict[str, Path])
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
 
 
+@pytest.mark.slow  # five runs: the quick tier keeps its budget
 def test_an_output_that_is_a_link_is_judged_by_what_it_points_at(chain: dict[str, Path], tmp_path: Path) -> None:
     mine = tmp_path / "mine.parquet"
     mine.write_bytes(b"the user's")
