@@ -115,3 +115,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+def pytest_report_header() -> str:
+    """The artefact properties' Hypothesis profile and seed, so a run can be reproduced."""
+    from tests.properties.profiles import header
+
+    return header()
