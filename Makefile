@@ -27,8 +27,12 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
 
+# the long sweeps: damaged recordings, then damaged artefacts of every kind (Hypothesis profile "long", every
+# reader, slow ones too; SEED=N for another seed, the same seed reruns the same mutations)
 fuzz: $(STAMP)
 	$(BIN)/python -m tests.recordings.damage --runs 360 --workdir build/fuzz
+	FERLCTL_PROPERTIES=long FERLCTL_PROPERTIES_SEED=$(or $(SEED),28) FERLCTL_SLOW_TESTS=1 \
+	    $(BIN)/python -m pytest tests/properties -p no:cacheprovider
 
 lint: $(STAMP)
 	$(BIN)/ruff check ferlctl tests benchmarks

@@ -30,9 +30,20 @@ RECIPES: dict[str, Recipe] = {
         ("states",),
         lambda d, o: ("learn-feature", d / "states.parquet", *LEARN, "--seeds", "0-1", "-o", o),
     ),
-    "subspace": ("subspace.json", ("states",), lambda d, o: (
-        "select-subspace", d / "states.parquet", "--selection-epochs", "1", "--candidates", "positions,ee_xy", "-o", o
-    )),
+    "subspace": (
+        "subspace.json",
+        ("states",),
+        lambda d, o: (
+            "select-subspace",
+            d / "states.parquet",
+            "--selection-epochs",
+            "1",
+            "--candidates",
+            "positions,ee_xy",
+            "-o",
+            o,
+        ),
+    ),
     "testset": ("testset.parquet", (), lambda d, o: ("testset", "--scene", SCENE, "-n", "64", "--seed", "0", "-o", o)),
     "pairs": ("pairs.parquet", (), lambda d, o: ("pairs", "-n", "2", "--seed", "0", "-o", o)),
     "reward": (
@@ -43,8 +54,18 @@ RECIPES: dict[str, Recipe] = {
     "plans": (
         "plans.parquet",
         ("reward", "pairs"),
-        lambda d, o: ("plan", d / "reward.json", "--scene", SCENE, "--pairs", d / "pairs.parquet", "--iterations", "1",
-                      "-o", o),
+        lambda d, o: (
+            "plan",
+            d / "reward.json",
+            "--scene",
+            SCENE,
+            "--pairs",
+            d / "pairs.parquet",
+            "--iterations",
+            "1",
+            "-o",
+            o,
+        ),
     ),
     "starts": (
         "starts.parquet",
@@ -56,7 +77,11 @@ RECIPES: dict[str, Recipe] = {
         (),
         lambda d, o: ("simulate", "demos", "--task", "1", "--scene", SCENE, "-n", "2", "-o", o),
     ),
-    "demos": ("demos.parquet", ("demos-recording",), lambda d, o: ("ingest", d / "demos.mcap", "--kind", "demos", "-o", o)),
+    "demos": (
+        "demos.parquet",
+        ("demos-recording",),
+        lambda d, o: ("ingest", d / "demos.mcap", "--kind", "demos", "-o", o),
+    ),
     "pushes": (
         "pushes",
         (),

@@ -49,6 +49,7 @@ class Mutation:
 
 # --- values -------------------------------------------------------------------------------------------------
 
+
 def _kind(value: Any) -> str:
     if value is None:
         return "null"
@@ -187,6 +188,7 @@ BAD_VALUES: dict[str, bytes] = {
 
 # --- Parquet ------------------------------------------------------------------------------------------------
 
+
 def _write_parquet(path: Path, table: pa.Table, entries: dict[bytes, bytes], digest: str) -> None:
     """Write ``table`` with ``entries`` as its ferlctl.* metadata; ``digest``: recompute, drop or keep (stale)."""
     other = {k: v for k, v in (table.schema.metadata or {}).items() if not k.startswith(b"ferlctl.")}
@@ -204,8 +206,9 @@ def _read_parquet(path: Path) -> tuple[pa.Table, dict[bytes, bytes]]:
     return table, {k: v for k, v in (table.schema.metadata or {}).items() if k.startswith(b"ferlctl.")}
 
 
-def _parquet_edit(change: Callable[[pa.Table, dict[bytes, bytes]], tuple[pa.Table, dict[bytes, bytes]]],
-                  digest: str) -> Callable[[Path], None]:
+def _parquet_edit(
+    change: Callable[[pa.Table, dict[bytes, bytes]], tuple[pa.Table, dict[bytes, bytes]]], digest: str
+) -> Callable[[Path], None]:
     def apply(path: Path) -> None:
         table, entries = _read_parquet(path)
         table, entries = change(table, entries)
@@ -222,35 +225,54 @@ def metadata_mutations(draw: st.DrawFn, path: Path) -> Mutation:
     key = draw(st.sampled_from(keys))
     raw = key.encode()
     digest = draw(st.sampled_from(["recompute", "recompute", "recompute", "drop"]))
-    choice = draw(st.sampled_from(["value", "value", "inside", "inside", "inside", "remove", "rename", "stale",
-                                   "extra", "huge", "order"]))
+    choice = draw(
+        st.sampled_from(
+            ["value", "value", "inside", "inside", "inside", "remove", "rename", "stale", "extra", "huge", "order"]
+        )
+    )
     tag = f"metadata {key}"
     if choice == "value":
         name = draw(st.sampled_from(sorted(BAD_VALUES)))
-        mutation = Mutation(f"{tag}: {name}", REFUSE, _parquet_edit(lambda t, e: (t, {**e, raw: BAD_VALUES[name]}),
-                                                                    digest))
+        mutation = Mutation(
+            f"{tag}: {name}", REFUSE, _parquet_edit(lambda t, e: (t, {**e, raw: BAD_VALUES[name]}), digest)
+        )
     elif choice == "inside":
         what, expect, new = draw(document_edits(json.loads(entries[raw])))
         mutation = Mutation(f"{tag}: {what}", expect, _parquet_edit(lambda t, e: (t, {**e, raw: _encode(new)}), digest))
     elif choice == "remove":
-        mutation = Mutation(f"{tag} removed", REFUSE,
-                            _parquet_edit(lambda t, e: (t, {k: v for k, v in e.items() if k != raw}), digest))
+        mutation = Mutation(
+            f"{tag} removed", REFUSE, _parquet_edit(lambda t, e: (t, {k: v for k, v in e.items() if k != raw}), digest)
+        )
     elif choice == "rename":
         new_key = draw(st.sampled_from([f"{key}_old", key.upper(), key.replace("ferlctl.", "ferl.")])).encode()
-        mutation = Mutation(f"{tag} renamed {new_key.decode()}", REFUSE, _parquet_edit(
-            lambda t, e: (t, {(new_key if k == raw else k): v for k, v in e.items()}), digest))
+        mutation = Mutation(
+            f"{tag} renamed {new_key.decode()}",
+            REFUSE,
+            _parquet_edit(lambda t, e: (t, {(new_key if k == raw else k): v for k, v in e.items()}), digest),
+        )
     elif choice == "stale":  # a change the recorded digest no longer covers
-        return Mutation(f"{tag}: changed, digest stale", REFUSE, _parquet_edit(
-            lambda t, e: (t, {**e, raw: json.dumps({"stale": True}).encode()}), "keep"))
+        return Mutation(
+            f"{tag}: changed, digest stale",
+            REFUSE,
+            _parquet_edit(lambda t, e: (t, {**e, raw: json.dumps({"stale": True}).encode()}), "keep"),
+        )
     elif choice == "extra":
-        mutation = Mutation("metadata ferlctl.zz_unknown added", EITHER,
-                            _parquet_edit(lambda t, e: (t, {**e, b"ferlctl.zz_unknown": b'{"x": 1}'}), digest))
+        mutation = Mutation(
+            "metadata ferlctl.zz_unknown added",
+            EITHER,
+            _parquet_edit(lambda t, e: (t, {**e, b"ferlctl.zz_unknown": b'{"x": 1}'}), digest),
+        )
     elif choice == "huge":
         pad = json.dumps({"pad": "x" * HUGE}).encode()
-        mutation = Mutation(f"{tag}: {HUGE >> 20} MiB", REFUSE, _parquet_edit(lambda t, e: (t, {**e, raw: pad}), digest))
+        mutation = Mutation(
+            f"{tag}: {HUGE >> 20} MiB", REFUSE, _parquet_edit(lambda t, e: (t, {**e, raw: pad}), digest)
+        )
     else:
-        mutation = Mutation("metadata entries reordered", ACCEPT,
-                            _parquet_edit(lambda t, e: (t, dict(reversed(list(e.items())))), digest))
+        mutation = Mutation(
+            "metadata entries reordered",
+            ACCEPT,
+            _parquet_edit(lambda t, e: (t, dict(reversed(list(e.items())))), digest),
+        )
     if digest == "drop":
         return Mutation(f"{mutation.what}, digest dropped", mutation.expect, mutation.apply)
     return mutation
@@ -287,8 +309,11 @@ def column_mutations(draw: st.DrawFn, path: Path) -> Mutation:
     floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     name = draw(st.sampled_from(names))
     numeric = pa.types.is_floating(table.schema.field(name).type)
-    choice = draw(st.sampled_from(["drop", "rename", "retype", "retype", "values", "values", "values", "empty",
-                                   "shuffle", "extra", "float32"]))
+    choice = draw(
+        st.sampled_from(
+            ["drop", "rename", "retype", "retype", "values", "values", "values", "empty", "shuffle", "extra", "float32"]
+        )
+    )
 
     def edit(change: Callable[[pa.Table], pa.Table]) -> Callable[[Path], None]:
         return _parquet_edit(lambda t, e: (change(t), e), "recompute")
@@ -297,28 +322,41 @@ def column_mutations(draw: st.DrawFn, path: Path) -> Mutation:
         return Mutation(f"column {name} dropped", REFUSE, edit(lambda t: t.drop_columns([name])))
     if choice == "rename":
         new = draw(st.sampled_from([f"{name}_renamed", name.upper(), f" {name}"]))
-        return Mutation(f"column {name} renamed {new!r}", REFUSE,
-                        edit(lambda t: t.rename_columns([new if n == name else n for n in t.column_names])))
+        return Mutation(
+            f"column {name} renamed {new!r}",
+            REFUSE,
+            edit(lambda t: t.rename_columns([new if n == name else n for n in t.column_names])),
+        )
     if choice == "retype":
         to = draw(st.sampled_from(["list", "string", "bool"]))
-        return Mutation(f"column {name} retyped {to}", REFUSE, edit(lambda t: _replace(t, name, _retype(t.column(name), to))))
+        return Mutation(
+            f"column {name} retyped {to}", REFUSE, edit(lambda t: _replace(t, name, _retype(t.column(name), to)))
+        )
     if choice == "values" and table.num_rows:
         name = draw(st.sampled_from(floats)) if floats else name
         value = draw(st.sampled_from([math.nan, math.inf, -math.inf, None])) if floats else None
         rows = draw(st.lists(st.integers(0, table.num_rows - 1), min_size=1, max_size=3, unique=True))
-        return Mutation(f"column {name} rows {rows} = {value}", REFUSE,
-                        edit(lambda t: _with_values(t, name, rows, value)))
+        return Mutation(
+            f"column {name} rows {rows} = {value}", REFUSE, edit(lambda t: _with_values(t, name, rows, value))
+        )
     if choice == "empty":
         return Mutation("no rows", EITHER, edit(lambda t: t.slice(0, 0)))
     if choice == "shuffle":
         order = draw(st.permutations(range(table.num_rows)))
         return Mutation("rows shuffled", EITHER, edit(lambda t: t.take(pa.array(order, type=pa.int64()))))
     if choice == "float32" and numeric:
-        return Mutation(f"column {name} as float32", EITHER, edit(lambda t: _replace(t, name, pc.cast(t.column(name), pa.float32()))))
-    return Mutation("an extra column", EITHER, edit(lambda t: t.append_column("zz_unknown", pa.array([1.0] * t.num_rows))))
+        return Mutation(
+            f"column {name} as float32",
+            EITHER,
+            edit(lambda t: _replace(t, name, pc.cast(t.column(name), pa.float32()))),
+        )
+    return Mutation(
+        "an extra column", EITHER, edit(lambda t: t.append_column("zz_unknown", pa.array([1.0] * t.num_rows)))
+    )
 
 
 # --- JSON files ---------------------------------------------------------------------------------------------
+
 
 def _write_bytes(data: bytes) -> Callable[[Path], None]:
     return lambda path: path.write_bytes(data)
@@ -349,6 +387,7 @@ def json_mutations(draw: st.DrawFn, path: Path) -> Mutation:
 
 # --- safetensors --------------------------------------------------------------------------------------------
 
+
 def _weights_edit(change: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]]) -> Callable[[Path], None]:
     def apply(path: Path) -> None:
         save_file(change(load_file(str(path))), str(path))
@@ -367,7 +406,9 @@ def _record_sha(weights: Path) -> None:
         document.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
-def _one(tensors: dict[str, np.ndarray], name: str, change: Callable[[np.ndarray], np.ndarray]) -> dict[str, np.ndarray]:
+def _one(
+    tensors: dict[str, np.ndarray], name: str, change: Callable[[np.ndarray], np.ndarray]
+) -> dict[str, np.ndarray]:
     return {k: (np.ascontiguousarray(change(v)) if k == name else v) for k, v in tensors.items()}
 
 
@@ -385,13 +426,31 @@ def weight_mutations(draw: st.DrawFn, path: Path) -> Mutation:
     """A change to a weights.safetensors file, rewritten with safetensors and its SHA-256 recorded anew."""
     tensors = load_file(str(path))
     name = draw(st.sampled_from(sorted(tensors)))
-    choice = draw(st.sampled_from(["dtype", "dtype", "shape", "shape", "nonfinite", "nonfinite", "remove", "rename",
-                                   "extra", "garbage", "float64"]))
+    choice = draw(
+        st.sampled_from(
+            [
+                "dtype",
+                "dtype",
+                "shape",
+                "shape",
+                "nonfinite",
+                "nonfinite",
+                "remove",
+                "rename",
+                "extra",
+                "garbage",
+                "float64",
+            ]
+        )
+    )
     tag = f"{path.name} {name}"
     if choice == "dtype":
         dtype = draw(st.sampled_from([np.int8, np.bool_, np.int64, np.uint8]))
-        return Mutation(f"{tag} as {np.dtype(dtype).name}", REFUSE,
-                        _weights_edit(lambda t: _one(t, name, lambda a: a.astype(dtype))))
+        return Mutation(
+            f"{tag} as {np.dtype(dtype).name}",
+            REFUSE,
+            _weights_edit(lambda t: _one(t, name, lambda a: a.astype(dtype))),
+        )
     if choice == "shape":
         shapes: dict[str, Callable[[np.ndarray], np.ndarray]] = {
             "transposed": lambda a: a.T if a.ndim == 2 and a.shape[0] != a.shape[1] else a[None],
@@ -408,8 +467,9 @@ def weight_mutations(draw: st.DrawFn, path: Path) -> Mutation:
     if choice == "remove":
         return Mutation(f"{tag} removed", REFUSE, _weights_edit(lambda t: {k: v for k, v in t.items() if k != name}))
     if choice == "rename":
-        return Mutation(f"{tag} renamed", REFUSE, _weights_edit(lambda t: {(f"{k}_x" if k == name else k): v
-                                                                            for k, v in t.items()}))
+        return Mutation(
+            f"{tag} renamed", REFUSE, _weights_edit(lambda t: {(f"{k}_x" if k == name else k): v for k, v in t.items()})
+        )
     if choice == "garbage":
         data = draw(st.sampled_from([b"", b"\x00" * 8, b"\xff" * 64, b'{"a": 1}']))
 
@@ -419,9 +479,14 @@ def weight_mutations(draw: st.DrawFn, path: Path) -> Mutation:
 
         return Mutation(f"{path.name}: {data[:8]!r}", REFUSE, garbage)
     if choice == "float64":
-        return Mutation(f"{tag} as float64", EITHER, _weights_edit(lambda t: _one(t, name, lambda a: a.astype(np.float64))))
-    return Mutation(f"{path.name}: an extra tensor", EITHER,
-                    _weights_edit(lambda t: {**t, "zz_unknown": np.zeros(2, dtype=np.float32)}))
+        return Mutation(
+            f"{tag} as float64", EITHER, _weights_edit(lambda t: _one(t, name, lambda a: a.astype(np.float64)))
+        )
+    return Mutation(
+        f"{path.name}: an extra tensor",
+        EITHER,
+        _weights_edit(lambda t: {**t, "zz_unknown": np.zeros(2, dtype=np.float32)}),
+    )
 
 
 def copy_artefact(source: Path, target: Path) -> None:

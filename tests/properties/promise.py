@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -82,12 +81,11 @@ def read_back(kind: str, output: Path) -> str | None:
             read_starts(output, [f"j2s7s300_joint_{i}" for i in range(1, 8)])
         elif kind == "report":
             json.loads((output / "report.json").read_text())
-        elif kind == "recording":
-            if output.stat().st_size == 0:
-                return "an empty recording"
+        elif kind == "recording" and output.stat().st_size == 0:
+            return "an empty recording"
     except FerlError as err:
         return f"the output is refused by its reader: {err.message}"
-    except Exception as err:  # noqa: BLE001 - any other failure of the reader is the finding
+    except Exception as err:
         return f"the output breaks its reader: {type(err).__name__}: {err}"
     if output.is_file() and output.suffix == ".parquet":
         return _finite_parquet(output)
@@ -104,9 +102,10 @@ def run_and_judge(
     output_kind: str | None,
     inputs: list[Path],
     test: str,
-    extra: Callable[[], str | None] | None = None,
+    beside: tuple[Path, ...] = (),
 ) -> None:
-    """Run ``ferlctl ARGS`` on the mutated ``artefact`` and check the promise (or log the outcome)."""
+    """Run ``ferlctl ARGS`` on the mutated ``artefact`` and check the promise (or log the outcome); ``beside``
+    are the files a command writes next to its output (suggest-starts' page), allowed on success only."""
     before, files = snapshot(inputs), listing(workdir)
     result = invoke(*args)
     violations: list[str] = []
@@ -119,6 +118,8 @@ def run_and_judge(
     new = listing(workdir) - files
     if output is not None:
         new = {n for n in new if not (workdir / n).resolve().is_relative_to(output.resolve())}
+    if result.code == 0:
+        new -= {str(p.relative_to(workdir)) for p in beside}
     if new:
         violations.append(f"left behind: {sorted(new)[:3]}")
     lines = [ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith(("warning:", "note:", " "))]
@@ -131,8 +132,6 @@ def run_and_judge(
             problem = read_back(output_kind, output)
             if problem:
                 violations.append(problem)
-        if extra is not None and (problem := extra()):
-            violations.append(problem)
     elif result.code != -1:
         if mutation.expect == ACCEPT:
             violations.append(f"refused an intact artefact (exit {result.code})")

@@ -27,7 +27,7 @@ def invoke(*args: object) -> Result:
                 code = 0
             except SystemExit as done:
                 code = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
-            except BaseException:  # noqa: BLE001 - whatever escapes main() is what a user sees as a traceback
+            except BaseException:
                 code = -1
                 stderr.write(traceback.format_exc())
     finally:

@@ -1,6 +1,6 @@
 """Summarise a log of property runs (FERLCTL_PROPERTIES_LOG) into failure classes, as FAILURES.md lists them.
 
-    python -m tests.properties.survey build/properties.log [--title TEXT]
+python -m tests.properties.survey build/properties.log [--title TEXT]
 """
 
 from __future__ import annotations
@@ -17,14 +17,15 @@ def violation_class(violation: str) -> str:
     if violation.startswith("traceback:"):
         match = re.match(r"traceback: ([\w.]+)", violation)
         return f"traceback ({match.group(1) if match else '?'})"
+    if violation.endswith("holds non-finite values"):
+        return "exit 0 with non-finite values in the output"
     return re.sub(r"\(.*\)|\[.*\]|: .*", "", violation).strip()
 
 
 def mutation_class(what: str) -> str:
     """A mutation without its particulars: which part of which file, and what kind of change."""
     what = re.sub(r"rows \[[\d, ]+\]", "rows", what)
-    what = re.sub(r"\.\d+\b", ".N", what)
-    return what
+    return re.sub(r"\.\d+\b", ".N", what)
 
 
 def main() -> None:
