@@ -63,10 +63,8 @@ def read_back(kind: str, output: Path) -> str | None:
             from ferlctl.features.store import ensemble_members, load_features
 
             load_features(ensemble_members(output) or [output])
-        elif kind == "values":
-            from ferlctl.artefacts import read_table
-
-            read_table(output, "values")
+        elif kind == "values":  # no command reads values back: a Parquet table with finite values (below)
+            pass
         elif kind == "trajectories":
             from ferlctl.planning.trajectories import read_trajectories
 
@@ -103,10 +101,14 @@ def run_and_judge(
     inputs: list[Path],
     test: str,
     beside: tuple[Path, ...] = (),
+    replaced: bool = False,
 ) -> None:
     """Run ``ferlctl ARGS`` on the mutated ``artefact`` and check the promise (or log the outcome); ``beside``
-    are the files a command writes next to its output (suggest-starts' page), allowed on success only."""
+    are the files a command writes next to its output (suggest-starts' page), allowed on success only;
+    ``replaced``: the damaged artefact is the command's output (read to decide whether it may be replaced),
+    so it may change on success and must stay as it was on failure."""
     before, files = snapshot(inputs), listing(workdir)
+    damaged = snapshot([artefact]) if replaced else {}
     result = invoke(*args)
     violations: list[str] = []
     stderr = result.stderr.strip()
@@ -115,7 +117,7 @@ def run_and_judge(
         violations.append(f"traceback: {last[:200]}")
     if snapshot(inputs) != before:
         violations.append("an input changed")
-    new = listing(workdir) - files
+    new = listing(workdir) - files if result.code == 0 or not replaced else listing(workdir) ^ files
     if output is not None:
         new = {n for n in new if not (workdir / n).resolve().is_relative_to(output.resolve())}
     if result.code == 0:
@@ -135,7 +137,9 @@ def run_and_judge(
     elif result.code != -1:
         if mutation.expect == ACCEPT:
             violations.append(f"refused an intact artefact (exit {result.code})")
-        if output is not None and output.exists():
+        if replaced and snapshot([artefact]) != damaged:
+            violations.append("a failed run changed the output it was to replace")
+        elif output is not None and output.exists() and not replaced:
             violations.append("a partial output")
         errors = [ln for ln in lines if ln.startswith("error:")]
         if len(errors) != 1 or (len(lines) != 1 and result.code != 2):

@@ -21,6 +21,9 @@ from hypothesis import strategies as st
 
 from tests.properties.chain import LEARN, SCENE, Chain
 from tests.properties.mutations import (
+    ACCEPT,
+    EITHER,
+    REFUSE,
     Mutation,
     column_mutations,
     copy_artefact,
@@ -55,6 +58,9 @@ class Reader:
     beside: tuple[str, ...] = ()
     #: Files the command writes next to its output (suffixes of the output's name), allowed on success.
     pages: tuple[str, ...] = ()
+    #: The damaged artefact is the command's output: the command reads it to decide whether it may replace it
+    #: (a damaged earlier output may be replaced or refused; neither a traceback nor a mix).
+    replaces: bool = False
 
 
 def _show(chain: Chain, artefact: Path, out: Path) -> tuple[object, ...]:
@@ -109,6 +115,18 @@ READERS: dict[str, Reader] = {
         "trajectories",
         beside=("feature",),
     ),
+    "states->states": Reader(
+        "states", "", _parquet, lambda c, a, o: ("states", c.path("traces"), "-o", o), "states", replaces=True
+    ),
+    "reward-init->reward": Reader(
+        "reward",
+        "",
+        json_mutations,
+        lambda c, a, o: ("reward", "init", "--term", "table=1", "-o", o),
+        "reward",
+        ".json",
+        replaces=True,
+    ),
     "show<-weights": Reader("feature", "weights.safetensors", weight_mutations, _show, None),
     "apply<-weights": Reader(
         "feature",
@@ -145,6 +163,16 @@ READERS: dict[str, Reader] = {
         "report",
         "",
         slow=True,
+    ),
+    "evaluate->report": Reader(
+        "report",
+        "report.json",
+        json_mutations,
+        lambda c, a, o: ("evaluate", c.path("feature"), "--gt", "laptop", "--testset", c.path("testset"), "-o", o),
+        "report",
+        "",
+        slow=True,
+        replaces=True,
     ),
     "simulate-traces<-starts": Reader(
         "starts",
@@ -258,6 +286,49 @@ READERS: dict[str, Reader] = {
 }
 
 
+INTACT = Mutation("intact", ACCEPT, lambda path: None)
+
+
+def _run(
+    reader_name: str, chain: Chain, scratch: Path, draw: Callable[[st.SearchStrategy[Mutation]], Mutation]
+) -> None:
+    """Copy the reader's artefact, damage the copy with a drawn mutation, run the command, judge the run."""
+    reader = READERS[reader_name]
+    source = chain.path(reader.artefact)
+    workdir = Path(tempfile.mkdtemp(dir=scratch))
+    artefact = workdir / source.name
+    copy_artefact(source, artefact)
+    for other in reader.beside:
+        copy_artefact(chain.path(other), workdir / chain.path(other).name)
+    damaged = artefact / reader.file if reader.file else artefact
+    mutation = draw(reader.mutations(damaged))
+    if reader.replaces and mutation.expect == REFUSE:
+        mutation = Mutation(mutation.what, EITHER, mutation.apply)
+    mutation.apply(damaged)
+    output = artefact if reader.replaces else workdir / f"out{reader.suffix}"
+    args = reader.command(chain, artefact, output)
+    run_and_judge(
+        args,
+        mutation=mutation,
+        artefact=artefact,
+        workdir=workdir,
+        output=output if reader.output is not None or reader.suffix == "" else None,
+        output_kind=reader.output,
+        inputs=[a for a in args if isinstance(a, Path) and a.exists() and a != output],
+        test=reader_name,
+        beside=tuple(output.with_suffix(suffix) for suffix in reader.pages),
+        replaced=reader.replaces,
+    )
+
+
+@pytest.mark.parametrize(
+    "reader_name", [pytest.param(n, marks=[pytest.mark.slow] if r.slow else []) for n, r in READERS.items()]
+)
+def test_an_intact_artefact_is_read(reader_name: str, chain: Chain, scratch: Path) -> None:
+    """The harness itself: every reader takes the valid artefact (so a refusal of a damaged one is the damage's)."""
+    _run(reader_name, chain, scratch, lambda strategy: INTACT)
+
+
 def _property(name: str) -> Callable[..., None]:
     """The property of one reader, with a seed of its own (one seed for all would draw the same mutations)."""
     reader = READERS[name]
@@ -265,32 +336,13 @@ def _property(name: str) -> Callable[..., None]:
     @seed(SEED + zlib.crc32(name.encode()))
     @given(data=st.data())
     def test(chain: Chain, scratch: Path, data: st.DataObject) -> None:
-        source = chain.path(reader.artefact)
-        workdir = Path(tempfile.mkdtemp(dir=scratch))
-        artefact = workdir / source.name
-        copy_artefact(source, artefact)
-        for other in reader.beside:
-            copy_artefact(chain.path(other), workdir / chain.path(other).name)
-        damaged = artefact / reader.file if reader.file else artefact
-        mutation = data.draw(reader.mutations(damaged), label="mutation")
-        mutation.apply(damaged)
-        output = workdir / f"out{reader.suffix}"
-        args = reader.command(chain, artefact, output)
-        run_and_judge(
-            args,
-            mutation=mutation,
-            artefact=artefact,
-            workdir=workdir,
-            output=output if reader.output is not None or reader.suffix == "" else None,
-            output_kind=reader.output,
-            inputs=[a for a in args if isinstance(a, Path) and a.exists()],
-            test=name,
-            beside=tuple(output.with_suffix(suffix) for suffix in reader.pages),
-        )
+        _run(name, chain, scratch, lambda strategy: data.draw(strategy, label="mutation"))
 
     test.__doc__ = f"{name}: a damaged artefact is read whole or refused by name; nothing else changes."
     return pytest.mark.slow(test) if reader.slow else test
 
 
 for _name in READERS:
-    globals()["test_" + re.sub(r"\W+", "_", _name.replace("<-", "_reads_"))] = _property(_name)
+    globals()["test_" + re.sub(r"\W+", "_", _name.replace("<-", "_reads_").replace("->", "_replaces_"))] = _property(
+        _name
+    )
