@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -113,20 +116,166 @@ def write_json(path: Path, payload: Mapping[str, Any]) -> None:
         tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
 
 
-def read_json(path: Path, kind: str) -> dict[str, Any]:
-    """Read a JSON artefact, with a one-line error naming the file when it is missing or malformed."""
-    try:
-        payload = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        msg = f"{path}: no such {kind}"
-        raise ArtefactError(msg) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a valid {kind} ({err})"
-        raise ArtefactError(msg) from None
+def read_json(path: Path, kind: str, schema: str, *, finite: bool = True) -> dict[str, Any]:
+    """Read a JSON artefact validated against ``schemas/<schema>.schema.json``; every refusal (missing, a folder,
+    too large or deep, not JSON, NaN where ``finite``, a field against its schema) is one line naming the file."""
+    path = Path(path)
+    _regular_file(path, kind, ArtefactError)
+    with path.open("rb") as handle:
+        data = handle.read(MAX_JSON_BYTES + 1)
+    payload = decode_json(data, str(path), kind, finite=finite)
     if not isinstance(payload, dict):
         msg = f"{path}: not a valid {kind} (expected a JSON object)"
         raise ArtefactError(msg)
+    validate(payload, schema, str(path))
     return payload
+
+
+#: Bounds on any JSON ferlctl reads back (files and Parquet metadata entries): a hand-made file can neither
+#: make the decoder recurse nor be read whole when it is absurdly large.
+MAX_JSON_BYTES = 256 << 20
+MAX_JSON_DEPTH = 64
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+class _NonFinite(str):
+    """A NaN/Infinity literal, kept aside by the decoder so the field holding it can be named."""
+
+
+def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True) -> Any:
+    """JSON from bytes, bounded in size and depth (checked before decoding, which would recurse), UTF-8 only;
+    with ``finite``, a NaN or Infinity literal anywhere is refused by its field."""
+    if len(data) > MAX_JSON_BYTES:
+        msg = f"{where}: larger than {MAX_JSON_BYTES >> 20} MiB; not a {kind} ferlctl wrote"
+        raise ArtefactError(msg)
+    brackets = np.frombuffer(_STRING.sub(b"", data), np.uint8)
+    level = np.cumsum((brackets == ord("[")) | (brackets == ord("{")), dtype=np.int64) - np.cumsum(
+        (brackets == ord("]")) | (brackets == ord("}")), dtype=np.int64
+    )
+    if len(level) and int(level.max()) > MAX_JSON_DEPTH:
+        msg = f"{where}: nested deeper than {MAX_JSON_DEPTH} levels; not a {kind} ferlctl wrote"
+        raise ArtefactError(msg)
+    seen: list[str] = []
+
+    def constant(name: str) -> object:
+        seen.append(name)
+        return _NonFinite(name) if finite else float(name)
+
+    try:
+        payload = json.loads(data.decode("utf-8"), parse_constant=constant)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        msg = f"{where}: not a valid {kind} ({err})"
+        raise ArtefactError(msg) from None
+    if seen and finite:
+        field = _first_nonfinite(payload, ())
+        msg = f"{where}: {_field(field)}: expected a finite number, got {seen[0]}"
+        raise ArtefactError(msg)
+    return payload
+
+
+def _first_nonfinite(value: object, at: tuple[object, ...]) -> tuple[object, ...]:
+    """Where the first NaN/Infinity literal of a decoded document sits (depth is bounded, so recursion is)."""
+    if isinstance(value, _NonFinite):
+        return at
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, item in items:
+        found = _first_nonfinite(item, (*at, key))
+        if found or isinstance(item, _NonFinite):
+            return found
+    return ()
+
+
+def _field(at: tuple[object, ...] | Any) -> str:
+    """A field path as a reader would write it: ``training.layers``, ``terms[0].feature``."""
+    text = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in at).lstrip(".")
+    return text or "(the document)"
+
+
+@functools.cache
+def _validator(schema: str) -> Any:
+    """The compiled validator of ``ferlctl/schemas/<schema>.schema.json`` (jsonschema imported on first use)."""
+    import jsonschema
+    from referencing import Registry, Resource
+
+    def retrieve(uri: str) -> Resource:
+        return Resource.from_contents(_schema_document(uri.rsplit("/", 1)[-1].removesuffix(".schema.json")))
+
+    registry: Registry = Registry(retrieve=retrieve)  # type: ignore[call-arg]
+    return jsonschema.Draft202012Validator(_schema_document(schema), registry=registry)
+
+
+@functools.cache
+def _schema_document(schema: str) -> dict[str, Any]:
+    """A schema shipped with the package (``ferlctl/schemas``, also linked from the project's ``schemas/``)."""
+    from importlib.resources import files
+
+    document: dict[str, Any] = json.loads(files("ferlctl").joinpath(f"schemas/{schema}.schema.json").read_text())
+    return document
+
+
+def validate(document: object, schema: str, where: str) -> None:
+    """Refuse ``document`` unless it satisfies the schema: one line with the field and what was expected."""
+    validator = _validator(schema)
+    error = min(validator.iter_errors(document), key=lambda e: -len(e.absolute_path), default=None)
+    while error is not None and error.validator in ("oneOf", "anyOf") and error.context:
+        error = min(error.context, key=lambda e: -len(e.absolute_path))  # the alternative that got furthest
+    if error is not None:
+        msg = f"{where}: {_explain(error)}"
+        raise ArtefactError(msg)
+
+
+_TYPES = {
+    "integer": "an integer",
+    "number": "a number",
+    "string": "a string",
+    "object": "a JSON object",
+    "array": "a list",
+    "boolean": "true or false",
+    "null": "null",
+}
+
+
+def _explain(error: Any) -> str:
+    """``<field path>: expected <what>, got <value>`` for one schema violation."""
+    path, schema, kind = list(error.absolute_path), error.schema, error.validator
+    if kind == "required":
+        missing = next(k for k in error.validator_value if k not in error.instance)
+        return f"{_field((*path, missing))}: missing"
+    if kind == "additionalProperties" and error.validator_value is False:
+        extra = sorted(set(error.instance) - set(schema.get("properties", {})))
+        return f"{_field((*path, extra[0] if extra else '?'))}: not a field of this artefact"
+    if kind == "type":
+        types = error.validator_value if isinstance(error.validator_value, list) else [error.validator_value]
+        what = " or ".join(_TYPES.get(str(t), str(t)) for t in types)
+    elif kind == "const":
+        what = json.dumps(error.validator_value)
+    elif kind == "enum":
+        what = "one of " + ", ".join(json.dumps(v) for v in error.validator_value)
+    elif kind in ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"):
+        what = f"{_TYPES.get(str(schema.get('type')), 'a number')}"
+    elif kind in ("minItems", "minLength", "minProperties"):
+        what = f"at least {error.validator_value} {'character' if kind == 'minLength' else 'item'}(s)"
+    elif kind in ("maxItems", "maxLength", "maxProperties"):
+        what = f"at most {error.validator_value} {'character' if kind == 'maxLength' else 'item'}(s)"
+    elif kind == "pattern":
+        what = f"a string matching {error.validator_value}"
+    else:
+        what = " ".join(error.message.split())[:120]
+        return f"{_field(path)}: {what}"
+    bounds = [f"{op} {schema[key]}" for key, op in _BOUNDS if key in schema]
+    what = " ".join([what, *bounds]) if kind in ("type", *(k for k, _ in _BOUNDS)) and bounds else what
+    return f"{_field(path)}: expected {what}, got {_short(error.instance)}"
+
+
+_BOUNDS = (("minimum", ">="), ("exclusiveMinimum", ">"), ("maximum", "<="), ("exclusiveMaximum", "<"))
+
+
+def _short(value: object) -> str:
+    """A value as JSON, cut to a readable length (a hand-edited field may hold anything)."""
+    if isinstance(value, dict | list):
+        return "a JSON object" if isinstance(value, dict) else "a list"
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def write_table(path: Path, table: pa.Table, metadata: Mapping[str, Any]) -> None:
@@ -151,35 +300,82 @@ def _footer_digest(entries: Mapping[bytes, bytes]) -> str:
     return digest.hexdigest()
 
 
-def read_table(path: Path, kind: str, required_keys: tuple[str, ...] = ()) -> tuple[pa.Table, dict[str, Any]]:
-    """Read a ferlctl Parquet artefact and its decoded ``ferlctl.*`` metadata."""
-    path = Path(path)
+def _regular_file(path: Path, kind: str, missing: type[Exception]) -> None:
+    """Refuse a missing path (``missing``), a folder or a special file (a FIFO, a device) before opening it."""
     if not path.exists():
-        msg = f"{path}: no such {kind} file"
-        raise UsageError(msg)
+        msg = f"{path}: no such {kind}"
+        raise missing(msg)
     if path.is_dir():
-        msg = f"{path}: a folder, not a {kind} file"
+        msg = f"{path}: a folder, not a {kind}"
         raise ArtefactError(msg)
     if not path.is_file():
-        msg = f"{path}: {special_kind(path.stat().st_mode)}, not a {kind} file"
+        msg = f"{path}: {special_kind(path.stat().st_mode)}, not a {kind}"
         raise ArtefactError(msg)
+
+
+def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[pa.Table, dict[str, Any]]:
+    """Read a ferlctl Parquet artefact and its ``ferlctl.*`` metadata, validated against
+    ``schemas/<schema>.schema.json`` as ``{columns: {name: arrow type}, <key>: <entry>...}`` (a mapping: the
+    schema of the first metadata key present, for readers taking several kinds); every column must be free of
+    nulls unless the schema's ``x-nullable`` names it and, when floating point, of NaN/inf."""
+    path = Path(path)
+    _regular_file(path, f"{kind} file", UsageError)
     try:  # one file, read directly: pq.read_table would import pyarrow.dataset and pandas (~0.4 s)
         with pq.ParquetFile(path, page_checksum_verification=True) as parquet:
             table = parquet.read()
-        raw = {k: v for k, v in (table.schema.metadata or {}).items() if k.startswith(b"ferlctl.")}
-        meta = {k.decode()[len("ferlctl.") :]: json.loads(v) for k, v in raw.items() if k != _DIGEST_KEY}
     except (pa.ArrowException, OSError, ValueError) as err:
         msg = f"{path}: not a readable Parquet {kind} ({' '.join(str(err).split())}); the file may be corrupt"
         raise ArtefactError(msg) from None
+    raw = {k: v for k, v in (table.schema.metadata or {}).items() if k.startswith(b"ferlctl.")}
     recorded = raw.pop(_DIGEST_KEY, None)  # artefacts written before the digest carry none
     if recorded is not None and recorded != json.dumps(_footer_digest(raw)).encode():
         msg = f"{path}: its metadata differs from what was written; the file is corrupt"
         raise ArtefactError(msg)
-    missing = [k for k in required_keys if k not in meta]
-    if missing:
-        msg = f"{path}: not a ferlctl {kind} (metadata lacks {', '.join(missing)})"
-        raise ArtefactError(msg)
+    meta: dict[str, Any] = {}
+    for key, value in raw.items():
+        name = key.decode("utf-8", "replace")[len("ferlctl.") :]
+        meta[name] = decode_json(value, f"{path}: metadata {name}", kind)
+    if not isinstance(schema, str):
+        found = next((schema[key] for key in schema if key in meta), None)
+        if found is None:
+            msg = f"{path}: not a ferlctl {kind} (metadata lacks {' or '.join(schema)})"
+            raise ArtefactError(msg)
+        schema = found
+    validate({"columns": {f.name: str(f.type) for f in table.schema}, **meta}, schema, str(path))
+    nullable = _schema_document(schema).get("x-nullable", [])
+    for field in table.schema:
+        column = table.column(field.name)
+        if column.null_count and field.name not in nullable:
+            msg = f"{path}: column {field.name}: has missing (null) values"
+            raise ArtefactError(msg)
+        if pa.types.is_floating(field.type):
+            values = column_array(table, field.name, path)
+            if not np.isfinite(values).all():
+                row = int(np.argmax(~np.isfinite(values)))
+                msg = f"{path}: column {field.name}: expected finite numbers, got {values[row]} in row {row}"
+                raise ArtefactError(msg)
     return table, meta
+
+
+def column_array(table: pa.Table, column: str, path: Path | str) -> np.ndarray:
+    """A numeric column as a numpy array, from its Arrow buffer: ``to_numpy`` imports pandas if installed (0.4 s)."""
+    array = table.column(column).combine_chunks()
+    if not (pa.types.is_floating(array.type) or pa.types.is_integer(array.type)):
+        msg = f"{path}: column {column} holds {array.type}, not numbers"
+        raise ArtefactError(msg)
+    if array.null_count:
+        msg = f"{path}: column {column} has missing values"
+        raise ArtefactError(msg)
+    dtype = np.dtype(array.type.to_pandas_dtype())
+    return np.frombuffer(array.buffers()[1], dtype, len(array), array.offset * dtype.itemsize).copy()
+
+
+def require_columns(table: pa.Table, names: list[str], path: Path | str, kind: str) -> None:
+    """The columns an artefact's metadata promises (joints, layout columns) must all be there."""
+    missing = [c for c in names if c not in table.column_names]
+    if missing:
+        msg = f"{path}: {kind} without column(s) {', '.join(missing[:5])}"
+        raise ArtefactError(msg)
 
 
 def _publish_mode(path: Path) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from ferlctl.artefacts import read_table, write_table
+from ferlctl.artefacts import provenance, read_table, write_table
 from ferlctl.errors import ArtefactError
 
 FILES = 200
@@ -74,16 +74,19 @@ def test_a_replacement_killed_at_random_instants_leaves_one_whole_output(tmp_pat
     assert in_window > 0  # some kills landed between setting the old one aside and deleting it
 
 
-def states_like(rows: int = 500) -> tuple[pa.Table, dict[str, object]]:
+def pairs_like(rows: int = 500) -> tuple[pa.Table, dict[str, object]]:
+    """A pairs artefact of random numbers (its schema is small), big enough for many pages."""
     rng = np.random.default_rng(0)
+    joints = [f"q{j}" for j in range(3)]
     table = pa.table(
         {
-            "trace": pa.array(np.repeat(np.arange(5), rows // 5)),
-            "step": pa.array(np.tile(np.arange(rows // 5), 5)),
-            **{f"q{j}": pa.array(rng.uniform(-1, 1, rows)) for j in range(6)},
+            "pair": pa.array(np.arange(rows, dtype=np.int32)),
+            **{f"{end}.{j}": pa.array(rng.uniform(-1, 1, rows)) for end in ("start", "goal") for j in joints},
+            "distance": pa.array(rng.uniform(0, 1, rows)),
         }
     )
-    return table, {"states": {"schema": "ferlctl.states", "layout": {"columns": [f"q{j}" for j in range(6)]}}}
+    entry = {"schema": "ferlctl.pairs", "schema_version": 1, "joints": joints, "units": "rad", "count": rows}
+    return table, {"pairs": entry, "provenance": provenance("pairs", [], {})}
 
 
 def flip(path: Path, bit: int) -> None:
@@ -93,10 +96,10 @@ def flip(path: Path, bit: int) -> None:
 
 
 def test_a_flipped_bit_in_a_parquet_artefact_is_refused_or_not_read(tmp_path: Path) -> None:
-    table, meta = states_like()
+    table, meta = pairs_like()
     original = tmp_path / "s.parquet"
     write_table(original, table, meta)
-    reference, reference_meta = read_table(original, "states")
+    reference, reference_meta = read_table(original, "pairs", "pairs")
     size = original.stat().st_size
     rng = random.Random(31)
     refusals: list[str] = []
@@ -105,7 +108,7 @@ def test_a_flipped_bit_in_a_parquet_artefact_is_refused_or_not_read(tmp_path: Pa
         copy.write_bytes(original.read_bytes())
         flip(copy, rng.randrange(size * 8))
         try:
-            got, got_meta = read_table(copy, "states")
+            got, got_meta = read_table(copy, "pairs", "pairs")
         except ArtefactError as err:
             refusals.append(str(err))
             continue

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from ferlctl.artefacts import provenance
 from ferlctl.errors import ArtefactError, UsageError
 from ferlctl.groundtruth import resolve
 from ferlctl.reward.terms import make_term, read_reward
@@ -35,7 +36,7 @@ def test_a_reward_file_naming_code_is_refused_without_importing_it(tmp_path: Pat
         "schema": "ferlctl.reward",
         "schema_version": 1,
         "terms": [{"name": "zen", "kind": "ground_truth", "weight": 1.0, "range": 1.0, "feature": PROBE}],
-        "provenance": {},
+        "provenance": provenance("reward", [], {}),
     }
     reward.write_text(json.dumps(document))
     with pytest.raises(ArtefactError, match="names code to import"):

@@ -49,7 +49,7 @@ def states(
     from ferlctl.kinematics.states import build_states
 
     set_threads(threads)
-    table, meta = read_table(traces, "traces", ("dataset", "traces"))
+    table, meta = read_table(traces, "traces", "traces")
     model = RobotModel.load(robot, urdf, base=base, ee=ee)
     for note in model.notes:
         display.note(note)

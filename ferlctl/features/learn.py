@@ -37,12 +37,7 @@ FUSE_BELOW = 4
 
 def subspace_from_file(path: Path) -> SubspaceOrigin:
     """The choice recorded in a SUBSPACE.json from select-subspace."""
-    document = read_json(path, "subspace selection")
-    choice = document.get("choice") if document.get("schema") == SUBSPACE_SCHEMA else None
-    if not isinstance(choice, dict) or not choice.get("groups"):
-        msg = f"{path}: not a subspace selection (no choice in it)"
-        raise UsageError(msg)
-    return SubspaceOrigin(path, choice)
+    return SubspaceOrigin(path, read_json(path, "subspace selection", "subspace")["choice"])
 
 
 @dataclass

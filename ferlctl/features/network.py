@@ -105,4 +105,24 @@ def load_weights(path: str, arch: Architecture) -> list[torch.Tensor]:
             msg = f"{path}: weights do not match the architecture in feature.json (layer {i})"
             raise ArtefactError(msg)
         params += [weight, bias.reshape(1, fan_out)]
-    return params
+    check_tensors(params, path)
+    return [p.to(torch.float32) for p in params]  # float64 from another writer: the network computes in float32
+
+
+def check_tensors(params: list[torch.Tensor], where: str) -> None:
+    """Loaded weights must be float32 or float64 and finite: NaN/inf weights would give NaN values, not an error."""
+    for i, p in enumerate(params):
+        if p.dtype not in (torch.float32, torch.float64):
+            msg = f"{where}: tensor {i}: expected float32 or float64 weights, got {str(p.dtype).removeprefix('torch.')}"
+            raise ArtefactError(msg)
+        if not bool(torch.isfinite(p).all()):
+            msg = f"{where}: tensor {i}: expected finite weights, got NaN or infinity"
+            raise ArtefactError(msg)
+
+
+def check_normaliser(normaliser: dict[str, float], where: object) -> None:
+    """A normaliser maps raw outputs to [0, 1] by (min, max): max must exceed min (both are finite when read)."""
+    if not normaliser["max"] > normaliser["min"]:
+        low, high = normaliser["min"], normaliser["max"]
+        msg = f"{where}: normaliser.max: expected a number > normaliser.min ({low}), got {high}"
+        raise ArtefactError(msg)

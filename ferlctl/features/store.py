@@ -17,7 +17,7 @@ import torch
 
 from ferlctl.artefacts import atomic_directory, check_digest, read_json, sha256_path
 from ferlctl.errors import ArtefactError, FeatureError, UsageError
-from ferlctl.features.network import Architecture, FeatureModule, load_weights, save_weights
+from ferlctl.features.network import Architecture, FeatureModule, check_normaliser, load_weights, save_weights
 
 if TYPE_CHECKING:
     from ferlctl.features.learn import LearnedFeature, StatesData
@@ -184,15 +184,14 @@ def load_feature(directory: Path, *, clip: bool = False) -> LoadedFeature:
     if not is_feature_dir(directory) and ensemble_members(directory):
         msg = f"{directory}: an ensemble of {len(ensemble_members(directory))} features, not one feature"
         raise ArtefactError(msg)
-    document = read_json(directory / FEATURE_FILE, "feature.json")
-    if document.get("schema") != FEATURE_SCHEMA:
-        msg = f"{directory}: not a ferlctl feature directory"
+    document = read_json(directory / FEATURE_FILE, "feature.json", "feature")
+    check_normaliser(document["normaliser"], directory / FEATURE_FILE)
+    architecture, (low, high) = _architecture(document), _normaliser(document)
+    if architecture.inputs != len(document["subspace"]["columns"]):
+        expected = len(document["subspace"]["columns"])
+        msg = f"{directory / FEATURE_FILE}: architecture.inputs: expected {expected} (the subspace's columns), got "
+        msg += str(architecture.inputs)
         raise ArtefactError(msg)
-    try:
-        architecture, (low, high) = _architecture(document), _normaliser(document)
-    except (KeyError, TypeError, ValueError) as err:
-        msg = f"{directory}: malformed feature.json ({err})"
-        raise ArtefactError(msg) from None
     check_digest(directory / WEIGHTS_FILE, document.get("weights_sha256"), directory / FEATURE_FILE)
     params = load_weights(str(directory / WEIGHTS_FILE), architecture)
     return LoadedFeature(directory, document, FeatureModule(params, low, high, clip=clip))

@@ -47,6 +47,8 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 STARTS_SCHEMA = "ferlctl.starts"
+#: What ``--starts`` reads, by its metadata: suggested starts, pairs, states or a test set, or traces.
+STARTS_KINDS = {"starts": "starts", "pairs": "pairs", "states": "testset", "dataset": "traces"}
 EE_COLUMNS = ("ee.x", "ee.y", "ee.z")
 
 
@@ -62,7 +64,7 @@ class Starts:
 def read_starts(path: Path, joints: list[str], count: int | None = None) -> Starts:
     """Start configurations from a starts Parquet (by rank), a states Parquet (its joint columns, in row
     order) or a pairs Parquet (its ``start.<joint>`` columns); the first ``count`` of them when given."""
-    table, _ = read_table(path, "starts")
+    table, _ = read_table(path, "starts", STARTS_KINDS)
     names = table.column_names
     if all(j in names for j in joints):
         columns = list(joints)

@@ -83,38 +83,19 @@ def states_table(
 
 def read_states(path: Path, kind: str = "states") -> States:
     """Read a states artefact (or a test set), validated: every layout column present and finite."""
-    from ferlctl.artefacts import read_table
+    from ferlctl.artefacts import column_array, read_table, require_columns
 
-    table, meta = read_table(path, kind, ("states",))
+    table, meta = read_table(path, kind, "testset")  # a test set's schema: a states artefact's, traces optional
     layout = StateLayout.from_json(meta["states"]["layout"])
-    missing = [c for c in [*layout.columns, "trace", "step"] if c not in table.column_names]
-    if missing:
-        msg = f"{path}: {kind} without column(s) {', '.join(missing[:5])}"
+    if layout.columns != meta["states"]["layout"]["columns"]:
+        msg = f"{path}: states.layout.columns: expected the columns of its joints, frames and objects"
         raise ArtefactError(msg)
-    numeric = [c for c in layout.columns if pa.types.is_floating(table.schema.field(c).type)]
-    if len(numeric) != len(layout.columns):
-        odd = next(c for c in layout.columns if c not in numeric)
-        msg = f"{path}: column {odd} holds {table.schema.field(odd).type}, not numbers"
+    require_columns(table, [*layout.columns, "trace", "step"], path, kind)
+    x = np.column_stack([column_array(table, c, path) for c in layout.columns]).astype(np.float64)
+    if "dataset" in meta and meta["dataset"]["state_count"] != table.num_rows:
+        msg = f"{path}: dataset.state_count: expected {table.num_rows} (the rows), got {meta['dataset']['state_count']}"
         raise ArtefactError(msg)
-    x = np.column_stack([_values(table, c, path) for c in layout.columns]).astype(np.float64)
-    if not np.isfinite(x).all():
-        row = int(np.argwhere(~np.isfinite(x))[0][0])
-        msg = f"{path}: row {row} holds a non-finite state value"
-        raise ArtefactError(msg)
-    return States(x, layout, _values(table, "trace", path), _values(table, "step", path), meta, str(path))
-
-
-def _values(table: pa.Table, column: str, path: Path) -> np.ndarray:
-    """A numeric column as a numpy array, from its Arrow buffer: ``to_numpy`` imports pandas if installed (0.4 s)."""
-    array = table.column(column).combine_chunks()
-    if not (pa.types.is_floating(array.type) or pa.types.is_integer(array.type)):
-        msg = f"{path}: column {column} holds {array.type}, not numbers"
-        raise ArtefactError(msg)
-    if array.null_count:
-        msg = f"{path}: column {column} has missing values"
-        raise ArtefactError(msg)
-    dtype = np.dtype(array.type.to_pandas_dtype())
-    return np.frombuffer(array.buffers()[1], dtype, len(array), array.offset * dtype.itemsize).copy()
+    return States(x, layout, column_array(table, "trace", path), column_array(table, "step", path), meta, str(path))
 
 
 def check_joints(model: RobotModel, joints: list[str], where: str) -> None:

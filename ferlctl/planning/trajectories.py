@@ -79,11 +79,8 @@ def write_trajectories(
 
 def read_trajectories(path: Path) -> Trajectories:
     """Read a trajectories Parquet back into arrays (rows may come in any order)."""
-    table, meta = read_table(path, "trajectories", ("trajectories",))
+    table, meta = read_table(path, "trajectories", "trajectories")
     info = meta["trajectories"]
-    if info.get("schema") != TRAJECTORIES_SCHEMA:
-        msg = f"{path}: not a ferlctl trajectories file"
-        raise ArtefactError(msg)
     joints, terms = [str(x) for x in info["joints"]], [str(x) for x in info["terms"]]
     b, n = int(info["pairs"]), int(info["waypoints"])
     needed = ["pair", "waypoint", "t", *joints, *(f"cost.{t}" for t in terms), "total", "objective", "violation_m"]

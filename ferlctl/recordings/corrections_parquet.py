@@ -104,7 +104,7 @@ def read_corrections(path: Path) -> Correction:
     to its first and last configurations, which is what a push without a plan needs)."""
     from ferlctl.artefacts import read_table
 
-    table, meta = read_table(path, "corrections", ("corrections", "plans"))
+    table, meta = read_table(path, "corrections", "corrections")
     facts, raw_plans = meta["corrections"], meta["plans"]
     if not isinstance(facts, dict) or facts.get("schema") != CORRECTIONS_SCHEMA or not isinstance(raw_plans, list):
         msg = f"{path}: not a ferlctl corrections artefact"

@@ -65,7 +65,7 @@ def resample(trajectory: np.ndarray, count: int = WAYPOINTS) -> np.ndarray:
 def read_demos(path: Path, model: RobotModel, *, objects: Objects | None = None, waypoints: int = WAYPOINTS) -> Demos:
     """Every demonstration of a demos traces Parquet, resampled; ``objects`` (a scene's) fill in what the
     recordings do not state."""
-    table, meta = read_table(path, "demos", ("dataset", "traces"))
+    table, meta = read_table(path, "demos", "traces")
     dataset = meta["dataset"]
     if dataset.get("kind") != "demos":
         msg = f"{path}: holds {dataset.get('kind')}, not task demonstrations (ingest them with kind demos)"

@@ -21,7 +21,7 @@ import torch
 
 from ferlctl.artefacts import check_digest, read_json, sha256_path, write_json
 from ferlctl.errors import ArtefactError, UsageError
-from ferlctl.features.network import NEGATIVE_SLOPE
+from ferlctl.features.network import NEGATIVE_SLOPE, check_normaliser, check_tensors
 from ferlctl.reward.state_terms import ground_truth_term, term_features
 from ferlctl.reward.terms import IRL_FILE, make_term
 
@@ -164,16 +164,11 @@ def load_irl(folder: Path) -> IrlNetwork:
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    document = read_json(Path(folder) / IRL_FILE, "IRL cost")
-    try:
-        if document.get("schema") != IRL_SCHEMA:
-            raise TypeError(document.get("schema"))
-        columns = [str(c) for c in document["columns"]]
-        known = [make_term(str(k["feature"]), 1.0, range_=float(k["range"])) for k in document["known"]]
-        layers, units = int(document["architecture"]["layers"]), int(document["architecture"]["units"])
-    except (KeyError, TypeError, ValueError) as err:
-        msg = f"{folder}: not a valid IRL cost ({type(err).__name__}: {err})"
-        raise ArtefactError(msg) from None
+    document = read_json(Path(folder) / IRL_FILE, "IRL cost", "irl")
+    columns = [str(c) for c in document["columns"]]
+    known = [make_term(str(k["feature"]), 1.0, range_=float(k["range"])) for k in document["known"]]
+    layers, units = int(document["architecture"]["layers"]), int(document["architecture"]["units"])
+    check_normaliser(document["normaliser"], Path(folder) / IRL_FILE)
     check_digest(Path(folder) / IRL_WEIGHTS, document.get("weights_sha256"), Path(folder) / IRL_FILE)
     try:
         tensors = load_file(str(Path(folder) / IRL_WEIGHTS))
@@ -185,4 +180,5 @@ def load_irl(folder: Path) -> IrlNetwork:
     if len(tensors) != len(expected) or [tuple(p.shape) for p in params] != expected:
         msg = f"{folder}: weights do not match the architecture in {IRL_FILE}"
         raise ArtefactError(msg)
-    return IrlNetwork(columns, known, params)
+    check_tensors(params, f"{folder / IRL_WEIGHTS}")
+    return IrlNetwork(columns, known, [p.to(torch.float64) for p in params])  # written in float64

@@ -254,7 +254,7 @@ def reward_files(path: Path) -> list[Path]:
 def read_reward(path: Path) -> Reward:
     """Read and validate REWARD.json; relative feature folders resolve against the file's folder."""
     path = Path(path)
-    doc = read_json(path, "reward file")
+    doc = read_json(path, "reward file", "reward")
     if doc.get("schema") != REWARD_SCHEMA:
         msg = f"{path}: not a ferlctl reward (schema {doc.get('schema')!r})"
         raise ArtefactError(msg)

@@ -61,10 +61,7 @@ class TeachSession:
             msg = f"{folder}: not a teaching session folder; give a new or empty folder, or a session's"
             raise UsageError(msg)
         if path.exists():
-            document = read_json(path, "teaching session")
-            if document.get("schema") != SESSION_SCHEMA:
-                msg = f"{path}: not a teaching session"
-                raise UsageError(msg)
+            document = read_json(path, "teaching session", "session")
             if document.get("urdf_sha256") != model.urdf_sha256:
                 msg = f"{path}: the session was taught on another robot ({document.get('robot')})"
                 raise UsageError(msg)

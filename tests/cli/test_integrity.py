@@ -151,7 +151,7 @@ def test_two_writers_of_different_kinds_never_both_succeed(chain: dict[str, Path
         assert (target / "feature.json").is_file()
         assert (target / "weights.safetensors").is_file()
     else:
-        read_table(target, "traces", ("dataset", "traces"))
+        read_table(target, "traces", "traces")
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary or lock file left
 
 
@@ -163,7 +163,7 @@ def test_small_cases_are_one_line(chain: dict[str, Path], tmp_path: Path) -> Non
     ratings = tmp_path / "r.csv"
     ratings.write_text('trace,start_rating,end_rating\n0,"1\n2",3\n')
     assert_user_error(run_cli("learn-feature", chain["states"], "--ratings", ratings, *LEARN, "-o", tmp_path / "f"), 1)
-    table, meta = read_table(chain["traces"], "traces", ("dataset", "traces"))
+    table, meta = read_table(chain["traces"], "traces", "traces")
     empty = tmp_path / "empty.parquet"
     write_table(empty, table.slice(0, 0), meta)
     assert_user_error(run_cli("states", empty, "-o", tmp_path / "s.parquet"), 1, "no rows")

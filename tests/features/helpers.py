@@ -10,6 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
+from ferlctl.artefacts import provenance
 from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, write_features
 from ferlctl.features.tuples import TraceSpec
 from ferlctl.kinematics.states import read_states
@@ -96,7 +97,7 @@ def quality(states: Path, gt: str, subspace: str | None, seeds: tuple[int, ...])
     scores = []
     for feature in learn_features(data, options):
         path = states.parent / f"q-{gt}-{feature.member.seed}"
-        write_features(path, [feature], data, options, 1, {"ferlctl_version": "test"})
+        write_features(path, [feature], data, options, 1, provenance("learn-feature", [], {}))
         loaded = load_feature(path)
         idx = [layout.columns.index(c) for c in loaded.columns]
         scores.append(

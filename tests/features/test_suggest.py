@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from ferlctl.artefacts import write_table
+from ferlctl.artefacts import provenance, write_table
 from ferlctl.errors import ArtefactError, FeatureError, UsageError
 from ferlctl.features import LearnOptions, LoadedFeature, StatesData, TrainConfig, learn_features, write_features
 from ferlctl.features.network import Architecture, FeatureModule, init_member
@@ -120,7 +120,9 @@ def test_refusals(tmp_path: Path) -> None:
     states = line_states(tmp_path, [np.linspace(0, 1, 5), np.linspace(0, 1, 4)], [(None, None)] * 2)
     data = StatesData.from_states(read_states(states))
     options = LearnOptions(subspace=["positions"], seeds=(0, 1), config=TrainConfig(epochs=1))
-    write_features(tmp_path / "ens", learn_features(data, options), data, options, 1, {"ferlctl_version": "test"})
+    write_features(
+        tmp_path / "ens", learn_features(data, options), data, options, 1, provenance("learn-feature", [], {})
+    )
     with pytest.raises(FeatureError, match="cannot disagree with itself"):
         suggest_starts([tmp_path / "ens" / "seed-0"], states, SuggestOptions(), {})
     with pytest.raises(ArtefactError, match="no joint angles"):

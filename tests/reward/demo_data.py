@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ferlctl.artefacts import write_table
+from ferlctl.artefacts import provenance, write_table
 from ferlctl.recordings.ingest_stage import ingest
 from ferlctl.recordings.options import IngestOptions
 from ferlctl.recordings.writers import Session, write_mcap
@@ -21,7 +21,11 @@ if TYPE_CHECKING:
 def ingest_demos(recording: Path, output: Path) -> Path:
     """``ingest --kind demos`` of one recording into a demos traces Parquet."""
     result = ingest([recording], IngestOptions(kind=Kind.demos))
-    write_table(output, result.table, {"dataset": result.dataset, "traces": result.traces, "provenance": {}})
+    write_table(
+        output,
+        result.table,
+        {"dataset": result.dataset, "traces": result.traces, "provenance": provenance("ingest", [], {})},
+    )
     return output
 
 

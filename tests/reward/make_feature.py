@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ferlctl.artefacts import provenance
 from ferlctl.features import LearnOptions, StatesData, TrainConfig, learn_features, write_features
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
@@ -30,5 +31,5 @@ def make_feature(directory: Path, seed: int, epochs: int = 3, subspace: tuple[st
     data = StatesData(x, builder.layout, Order.decreasing, rows, {}, {"states": {"robot": None}})
     options = LearnOptions(subspace=list(subspace), seeds=(seed,), config=TrainConfig(epochs=epochs))
     (feature,) = learn_features(data, options)
-    write_features(directory, [feature], data, options, 1, {"ferlctl_version": "test"})
+    write_features(directory, [feature], data, options, 1, provenance("learn-feature", [], {}))
     return directory
