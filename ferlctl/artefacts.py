@@ -7,7 +7,6 @@ import functools
 import hashlib
 import json
 import os
-import re
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -133,27 +132,23 @@ def read_json(path: Path, kind: str, schema: str, *, finite: bool = True) -> dic
 
 #: Bounds on any JSON ferlctl reads back (files and Parquet metadata entries): a hand-made file can neither
 #: make the decoder recurse nor be read whole when it is absurdly large.
-MAX_JSON_BYTES = 256 << 20
+MAX_JSON_BYTES = 64 << 20
 MAX_JSON_DEPTH = 64
-_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
 
 
 class _NonFinite(str):
     """A NaN/Infinity literal, kept aside by the decoder so the field holding it can be named."""
 
 
-def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True) -> Any:
+def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True, at: tuple[str, ...] = ()) -> Any:
     """JSON from bytes, bounded in size and depth (checked before decoding, which would recurse), UTF-8 only;
     with ``finite``, a NaN or Infinity literal anywhere is refused by its field."""
+    place = f"{where}: metadata {_field(at)}" if at else where
     if len(data) > MAX_JSON_BYTES:
-        msg = f"{where}: larger than {MAX_JSON_BYTES >> 20} MiB; not a {kind} ferlctl wrote"
+        msg = f"{place}: larger than {MAX_JSON_BYTES >> 20} MiB; not a {kind} ferlctl wrote"
         raise ArtefactError(msg)
-    brackets = np.frombuffer(_STRING.sub(b"", data), np.uint8)
-    level = np.cumsum((brackets == ord("[")) | (brackets == ord("{")), dtype=np.int64) - np.cumsum(
-        (brackets == ord("]")) | (brackets == ord("}")), dtype=np.int64
-    )
-    if len(level) and int(level.max()) > MAX_JSON_DEPTH:
-        msg = f"{where}: nested deeper than {MAX_JSON_DEPTH} levels; not a {kind} ferlctl wrote"
+    if _depth(data) > MAX_JSON_DEPTH:
+        msg = f"{place}: nested deeper than {MAX_JSON_DEPTH} levels; not a {kind} ferlctl wrote"
         raise ArtefactError(msg)
     seen: list[str] = []
 
@@ -164,13 +159,27 @@ def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True) -> A
     try:
         payload = json.loads(data.decode("utf-8"), parse_constant=constant)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        msg = f"{where}: not a valid {kind} ({err})"
+        msg = f"{place}: not a valid {kind} ({err})"
         raise ArtefactError(msg) from None
     if seen and finite:
-        field = _first_nonfinite(payload, ())
+        field = _first_nonfinite(payload, at)
         msg = f"{where}: {_field(field)}: expected a finite number, got {seen[0]}"
         raise ArtefactError(msg)
     return payload
+
+
+def _depth(data: bytes) -> int:
+    """How deep the brackets of a JSON text nest, strings left out; bytes operations only (no Python loop)."""
+    marks = data.translate(None, _NOT_MARKS).replace(b"\\\\", b"").replace(b'\\"', b"").replace(b"\\", b"")
+    brackets = np.frombuffer(b"".join(marks.split(b'"')[::2]), np.uint8)  # outside strings: every other part
+    if not len(brackets):
+        return 0
+    step = np.where((brackets == ord("[")) | (brackets == ord("{")), 1, -1).astype(np.int32)
+    return int(np.cumsum(step, dtype=np.int32).max())
+
+
+#: Every byte but brackets, quotes and backslashes: what :func:`_depth` deletes before counting.
+_NOT_MARKS = bytes(c for c in range(256) if c not in b'[]{}"\\')
 
 
 def _first_nonfinite(value: object, at: tuple[object, ...]) -> tuple[object, ...]:
@@ -218,10 +227,19 @@ def validate(document: object, schema: str, where: str) -> None:
     validator = _validator(schema)
     error = min(validator.iter_errors(document), key=lambda e: -len(e.absolute_path), default=None)
     while error is not None and error.validator in ("oneOf", "anyOf") and error.context:
-        error = min(error.context, key=lambda e: -len(e.absolute_path))  # the alternative that got furthest
+        error = _closest(error.context)
     if error is not None:
         msg = f"{where}: {_explain(error)}"
         raise ArtefactError(msg)
+
+
+def _closest(alternatives: list[Any]) -> Any:
+    """Of the errors of a ``oneOf``/``anyOf``, the deepest of the alternative that failed least."""
+    by_branch: dict[object, list[Any]] = {}
+    for error in alternatives:
+        by_branch.setdefault(error.relative_schema_path[0], []).append(error)
+    fewest = min(by_branch.values(), key=len)
+    return min(fewest, key=lambda e: -len(e.absolute_path))
 
 
 _TYPES = {
@@ -263,7 +281,7 @@ def _explain(error: Any) -> str:
         what = " ".join(error.message.split())[:120]
         return f"{_field(path)}: {what}"
     bounds = [f"{op} {schema[key]}" for key, op in _BOUNDS if key in schema]
-    what = " ".join([what, *bounds]) if kind in ("type", *(k for k, _ in _BOUNDS)) and bounds else what
+    what = " ".join([what, " and ".join(bounds)]) if kind in ("type", *(k for k, _ in _BOUNDS)) and bounds else what
     return f"{_field(path)}: expected {what}, got {_short(error.instance)}"
 
 
@@ -334,7 +352,7 @@ def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[
     meta: dict[str, Any] = {}
     for key, value in raw.items():
         name = key.decode("utf-8", "replace")[len("ferlctl.") :]
-        meta[name] = decode_json(value, f"{path}: metadata {name}", kind)
+        meta[name] = decode_json(value, str(path), kind, at=(name,))
     if not isinstance(schema, str):
         found = next((schema[key] for key in schema if key in meta), None)
         if found is None:
@@ -346,7 +364,7 @@ def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[
     for field in table.schema:
         column = table.column(field.name)
         if column.null_count and field.name not in nullable:
-            msg = f"{path}: column {field.name}: has missing (null) values"
+            msg = f"{path}: column {field.name} has missing values"
             raise ArtefactError(msg)
         if pa.types.is_floating(field.type):
             values = column_array(table, field.name, path)

@@ -103,7 +103,7 @@ def artefact_kind(path: Path) -> str | None:
             return f"ferlctl.{stage}" if stage else None
         with path.open("rb") as handle:
             return "ferlctl.recording" if b"ferlctl_version" in handle.read(1 << 16) else None
-    except (OSError, ValueError, AttributeError, pa.ArrowException):
+    except (OSError, ValueError, AttributeError, RecursionError, pa.ArrowException):
         return None
 
 
@@ -154,7 +154,7 @@ def _named(path: Path) -> list[Path]:
     for document in documents:
         try:
             record = _provenance(document) if document.suffix == ".parquet" else json.loads(document.read_text())
-        except (OSError, ValueError, pa.ArrowException):
+        except (OSError, ValueError, RecursionError, pa.ArrowException):
             continue  # unreadable here: the command's own reader says so in its words
         if not isinstance(record, dict):
             continue

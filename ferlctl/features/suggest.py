@@ -47,8 +47,14 @@ if TYPE_CHECKING:
     from ferlctl.progress import Progress
 
 STARTS_SCHEMA = "ferlctl.starts"
-#: What ``--starts`` reads, by its metadata: suggested starts, pairs, states or a test set, or traces.
-STARTS_KINDS = {"starts": "starts", "pairs": "pairs", "states": "testset", "dataset": "traces"}
+#: What ``--starts`` reads, by its metadata: suggested starts, pairs, plans, states or a test set, or traces.
+STARTS_KINDS = {
+    "starts": "starts",
+    "pairs": "pairs",
+    "trajectories": "trajectories",
+    "states": "testset",
+    "dataset": "traces",
+}
 EE_COLUMNS = ("ee.x", "ee.y", "ee.z")
 
 

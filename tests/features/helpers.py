@@ -63,12 +63,50 @@ def line_states(tmp_path: Path, traces: list[np.ndarray], labels: list[tuple[flo
     eye = np.tile(np.eye(3).reshape(1, 9), (len(x), 1))
     for i, c in enumerate(layout["columns"]):
         cols[c] = pa.array(eye[:, i] if i < 9 else x[:, i - 9])
+    robot = {"name": "line", "source": "test", "urdf_sha256": "0" * 64, "ee_frame": "ee"}
+    states = {"schema": "ferlctl.states", "schema_version": 1, "layout": layout, "robot": robot, "dtype": "float64"}
+    dataset = {
+        "schema": "ferlctl.traces",
+        "schema_version": 1,
+        "kind": "traces",
+        "order": "increasing",
+        "order_source": "default",
+        "joints": ["j"],
+        "units": "rad",
+        "time_basis": "log",
+        "topics": [],
+        "trim_threshold_rad": 0.0,
+        "objects": [],
+        "trace_count": len(traces),
+        "state_count": len(x),
+    }
+    entries = [
+        {
+            "trace": k,
+            "source": "line",
+            "source_index": 0,
+            "source_trace": k,
+            "states": max(len(traces[k]) if k < len(traces) else 2, 2),
+            "start_ns": 0,
+            "end_ns": 0,
+            "duration_s": 0.0,
+            "start_label": s,
+            "end_label": e,
+            "trimmed_start": 0,
+            "trimmed_end": 0,
+            "objects": {},
+        }
+        for k, (s, e) in enumerate(labels)
+    ]
+    record = {"stage": "states", "ferlctl_version": "test", "inputs": [], "parameters": {}}
     meta = {
-        b"ferlctl.states": json.dumps({"layout": layout, "robot": None}).encode(),
-        b"ferlctl.dataset": json.dumps({"order": "increasing"}).encode(),
-        b"ferlctl.traces": json.dumps(
-            [{"trace": k, "start_label": s, "end_label": e} for k, (s, e) in enumerate(labels)]
-        ).encode(),
+        f"ferlctl.{key}".encode(): json.dumps(value).encode()
+        for key, value in {
+            "states": {**states, "scene": {}},
+            "dataset": dataset,
+            "traces": entries,
+            "provenance": record,
+        }.items()
     }
     path = tmp_path / "line.parquet"
     pq.write_table(pa.table(cols).replace_schema_metadata(meta), path)

@@ -15,6 +15,7 @@ from ferlctl.features.network import Architecture, FeatureModule, init_member
 from ferlctl.features.options import StartScore, SuggestOptions
 from ferlctl.features.suggest import normalised_values, read_starts, spread_picks, start_scores, suggest_starts
 from ferlctl.kinematics.states import read_states
+from ferlctl.planning.pairs import Pairs, write_pairs
 from tests.features.helpers import line_states
 
 JOINTS = ["j1", "j2"]
@@ -81,21 +82,56 @@ def test_picks_spread_over_the_top_candidates() -> None:
 
 def test_starts_files(tmp_path: Path) -> None:
     """A starts table in rank order, a pairs table's start columns, and the errors."""
-    ranked = pa.table({"rank": pa.array([2, 1], pa.int32()), "j1": [0.2, 0.1], "j2": [2.0, 1.0]})
-    write_table(tmp_path / "s.parquet", ranked, {"provenance": {"stage": "suggest-starts"}})
+    ranked = pa.table(
+        {
+            "rank": pa.array([2, 1], pa.int32()),
+            "candidate": pa.array([5, 3], pa.int64()),
+            **{name: [0.0, 0.0] for name in ("score", "disagreement", "mean", "ee.x", "ee.y", "ee.z")},
+            "j1": [0.2, 0.1],
+            "j2": [2.0, 1.0],
+        }
+    )
+    write_table(
+        tmp_path / "s.parquet", ranked, {"starts": STARTS_ENTRY, "provenance": provenance("suggest-starts", [], {})}
+    )
     starts = read_starts(tmp_path / "s.parquet", JOINTS)
     assert starts.q.tolist() == [[0.1, 1.0], [0.2, 2.0]]
     assert read_starts(tmp_path / "s.parquet", JOINTS, 1).q.tolist() == [[0.1, 1.0]]
-    pairs = pa.table({"start.j1": [0.3], "start.j2": [0.4], "goal.j1": [0.0], "goal.j2": [0.0]})
-    write_table(tmp_path / "p.parquet", pairs, {})
+    write_pairs(
+        tmp_path / "p.parquet",
+        Pairs(np.array([[0.3, 0.4]]), np.zeros((1, 2)), JOINTS, np.ones(1)),
+        provenance("pairs", [], {}),
+    )
     assert read_starts(tmp_path / "p.parquet", JOINTS).q.tolist() == [[0.3, 0.4]]
     with pytest.raises(ArtefactError, match=r"start\.<joint>"):
         read_starts(tmp_path / "p.parquet", ["j1", "j3"])
     with pytest.raises(UsageError, match="choose between 1 and 2"):
         read_starts(tmp_path / "s.parquet", JOINTS, 3)
-    write_table(tmp_path / "nan.parquet", pa.table({"j1": [np.nan], "j2": [0.0]}), {})
-    with pytest.raises(ArtefactError, match="non-finite"):
+    write_table(
+        tmp_path / "nan.parquet",
+        ranked.set_column(ranked.column_names.index("j1"), "j1", pa.array([np.nan, 0.0])),
+        {"starts": STARTS_ENTRY, "provenance": provenance("suggest-starts", [], {})},
+    )
+    with pytest.raises(ArtefactError, match="column j1: expected finite numbers, got nan"):
         read_starts(tmp_path / "nan.parquet", JOINTS)
+
+
+#: The ``ferlctl.starts`` entry of a suggested-starts table (as suggest-starts writes it).
+STARTS_ENTRY = {
+    "schema": "ferlctl.starts",
+    "schema_version": 1,
+    "score": "disagreement",
+    "k": 2,
+    "pool": 0.05,
+    "seed": 0,
+    "members": ["ens/seed-0"],
+    "candidates": {"path": "c.parquet", "states": 10},
+    "joints": JOINTS,
+    "units": "rad",
+    "ee_frame": "ee",
+    "normalisation": "each member min-max over the candidates",
+    "scores": {},
+}
 
 
 def test_bootstrap_members_resample_their_traces(tmp_path: Path) -> None:

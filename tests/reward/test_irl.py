@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from ferlctl.artefacts import provenance
 from ferlctl.errors import ArtefactError, FerlError, KinematicsError, UsageError
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
@@ -73,7 +74,7 @@ def test_irl_writes_a_reward_the_planner_plans_under(tmp_path: Path) -> None:
     result = deep_maxent_irl(demos, ["table", "coffee"], model=MODEL, options=options)
     assert len(result.losses) == 2
     assert result.normaliser[0] < result.normaliser[1]
-    assert write_irl_rewards(tmp_path / "irl-reward", [result], {"stage": "irl"}) == [
+    assert write_irl_rewards(tmp_path / "irl-reward", [result], provenance("irl", [], {})) == [
         tmp_path / "irl-reward" / "REWARD.json"
     ]
     reward = read_reward(tmp_path / "irl-reward" / "REWARD.json")

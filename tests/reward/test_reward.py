@@ -116,7 +116,7 @@ def test_bad_rewards_fail_with_one_line_naming_the_problem(features: tuple[Path,
     write_reward(path, make_reward([make_term("table", 1), make_term(str(single), 1, name="learned")]))
     doc = json.loads(path.read_text())
     path.write_text(json.dumps({**doc, "terms": [doc["terms"][0], {**doc["terms"][1], "weight": math.inf}]}))
-    with pytest.raises(ArtefactError, match=r"REWARD.json: term 'learned': weight inf is not a finite number"):
+    with pytest.raises(ArtefactError, match=r"REWARD.json: terms\[1\].weight: expected a finite number, got Infinity"):
         read_reward(path)
     doc["terms"][1]["path"] = "missing-folder"
     path.write_text(json.dumps(doc))
