@@ -115,14 +115,14 @@ def write_json(path: Path, payload: Mapping[str, Any]) -> None:
         tmp.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
 
 
-def read_json(path: Path, kind: str, schema: str, *, finite: bool = True) -> dict[str, Any]:
+def read_json(path: Path, kind: str, schema: str) -> dict[str, Any]:
     """Read a JSON artefact validated against ``schemas/<schema>.schema.json``; every refusal (missing, a folder,
-    too large or deep, not JSON, NaN where ``finite``, a field against its schema) is one line naming the file."""
+    too large or deep, not JSON, a NaN or Infinity, a field against its schema) is one line naming the file."""
     path = Path(path)
     _regular_file(path, kind, ArtefactError)
     with path.open("rb") as handle:
         data = handle.read(MAX_JSON_BYTES + 1)
-    payload = decode_json(data, str(path), kind, finite=finite)
+    payload = decode_json(data, str(path), kind)
     if not isinstance(payload, dict):
         msg = f"{path}: not a valid {kind} (expected a JSON object)"
         raise ArtefactError(msg)
@@ -140,9 +140,9 @@ class _NonFinite(str):
     """A NaN/Infinity literal, kept aside by the decoder so the field holding it can be named."""
 
 
-def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True, at: tuple[str, ...] = ()) -> Any:
+def decode_json(data: bytes, where: str, kind: str, *, at: tuple[str, ...] = ()) -> Any:
     """JSON from bytes, bounded in size and depth (checked before decoding, which would recurse), UTF-8 only;
-    with ``finite``, a NaN or Infinity literal anywhere is refused by its field."""
+    a NaN or Infinity literal anywhere is refused by its field (``at``: the field path of ``data`` itself)."""
     place = f"{where}: metadata {_field(at)}" if at else where
     if len(data) > MAX_JSON_BYTES:
         msg = f"{place}: larger than {MAX_JSON_BYTES >> 20} MiB; not a {kind} ferlctl wrote"
@@ -154,14 +154,14 @@ def decode_json(data: bytes, where: str, kind: str, *, finite: bool = True, at: 
 
     def constant(name: str) -> object:
         seen.append(name)
-        return _NonFinite(name) if finite else float(name)
+        return _NonFinite(name)
 
     try:
         payload = json.loads(data.decode("utf-8"), parse_constant=constant)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         msg = f"{place}: not a valid {kind} ({err})"
         raise ArtefactError(msg) from None
-    if seen and finite:
+    if seen:
         field = _first_nonfinite(payload, at)
         msg = f"{where}: {_field(field)}: expected a finite number, got {seen[0]}"
         raise ArtefactError(msg)
@@ -197,7 +197,7 @@ def _first_nonfinite(value: object, at: tuple[object, ...]) -> tuple[object, ...
 def _field(at: tuple[object, ...] | Any) -> str:
     """A field path as a reader would write it: ``training.layers``, ``terms[0].feature``."""
     text = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in at).lstrip(".")
-    return text or "(the document)"
+    return (text if len(text) <= 200 else text[:197] + "...") or "(the document)"
 
 
 @functools.cache

@@ -295,7 +295,12 @@ def _read_term(raw: Any, path: Path, index: int) -> Term:
             raise ArtefactError(msg)
         folder = Path(raw["path"])
         folder = folder if folder.is_absolute() else path.parent / folder
-        if not folder.is_dir():
+        try:
+            found = folder.is_dir()
+        except OSError as err:  # a name too long for the file system, a loop of links
+            msg = f"{where}: path: not a folder here ({err.strerror or err})"
+            raise ArtefactError(msg) from None
+        if not found:
             msg = f"{where}: feature folder {folder} does not exist"
             raise ArtefactError(msg)
         if _folder_kind(folder, where) != kind:

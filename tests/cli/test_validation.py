@@ -19,13 +19,13 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from ferlctl.artefacts import _DIGEST_KEY, _footer_digest, read_json, read_table, sha256_path
+from ferlctl.artefacts import _DIGEST_KEY, _footer_digest, provenance, read_json, read_table, sha256_path
 from ferlctl.errors import ArtefactError
 from ferlctl.features.store import load_feature
 from ferlctl.features.suggest import read_starts
 from ferlctl.kinematics.states import read_states
-from ferlctl.planning.pairs import read_pairs
-from ferlctl.reward.terms import read_reward
+from ferlctl.planning.pairs import Pairs, read_pairs, write_pairs
+from ferlctl.reward.terms import make_reward, make_term, read_reward, write_reward
 from tests.conftest import assert_user_error, run_cli
 
 JOINT = "j2s7s300_joint_1"
@@ -293,7 +293,7 @@ def test_weights_of_another_dtype_or_not_finite_are_refused(
 
 def test_pairs_and_rewards_are_read_through_their_schemas(tmp_path: Path) -> None:
     pairs = tmp_path / "pairs.parquet"
-    assert run_cli("pairs", "-n", "2", "--seed", "0", "-o", pairs).code == 0
+    write_pairs(pairs, Pairs(np.zeros((2, 1)), np.ones((2, 1)), ["j"], np.ones(2)), provenance("pairs", [], {}))
     damaged = tmp_path / "p.parquet"
     rewrite(pairs, damaged, setting("pairs.count", 5))
     with pytest.raises(ArtefactError, match=r"pairs\.count: expected 2 \(the rows\), got 5"):
@@ -302,7 +302,7 @@ def test_pairs_and_rewards_are_read_through_their_schemas(tmp_path: Path) -> Non
     with pytest.raises(ArtefactError, match="column distance: expected finite numbers, got inf"):
         read_pairs(damaged)
     reward = tmp_path / "reward.json"
-    assert run_cli("reward", "init", "--term", "table=1", "-o", reward).code == 0
+    write_reward(reward, make_reward([make_term("table", 1.0)]))
     document = json.loads(reward.read_text())
     for field, value, expected in (
         ("schema_version", "1", 'schema_version: expected 1, got "1"'),
