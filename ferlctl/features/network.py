@@ -101,10 +101,10 @@ def load_weights(path: str, arch: Architecture) -> list[torch.Tensor]:
     params = []
     for i, (fan_in, fan_out) in enumerate(arch.shapes()):
         weight, bias = tensors.get(f"layer{i}.weight"), tensors.get(f"layer{i}.bias")
-        if weight is None or bias is None or tuple(weight.shape) != (fan_in, fan_out) or bias.numel() != fan_out:
+        if weight is None or bias is None or tuple(weight.shape) != (fan_in, fan_out) or bias.shape != (1, fan_out):
             msg = f"{path}: weights do not match the architecture in feature.json (layer {i})"
             raise ArtefactError(msg)
-        params += [weight, bias.reshape(1, fan_out)]
+        params += [weight, bias]
     check_tensors(params, path)
     return [p.to(torch.float32) for p in params]  # float64 from another writer: the network computes in float32
 

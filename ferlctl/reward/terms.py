@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from ferlctl.artefacts import provenance, read_json, write_json
 from ferlctl.errors import ArtefactError, FerlError, UsageError
-from ferlctl.features.store import ensemble_members, is_feature_dir
+from ferlctl.features.store import FEATURE_FILE, ensemble_members, is_feature_dir
 from ferlctl.groundtruth import BUILTIN, ENTRY_POINT_GROUP, resolve
 
 if TYPE_CHECKING:
@@ -112,11 +112,16 @@ def is_irl_dir(path: Path) -> bool:
 
 
 def _folder_kind(folder: Path, where: str) -> str:
+    """What a term's folder is, its documents validated (a reward names only folders it can be built from)."""
     if is_feature_dir(folder):
+        read_json(folder / FEATURE_FILE, "feature.json", "feature")
         return "feature"
     if ensemble_members(folder):
+        for member in ensemble_members(folder):
+            read_json(member / FEATURE_FILE, "feature.json", "feature")
         return "ensemble"
     if is_irl_dir(folder):
+        read_json(folder / IRL_FILE, "IRL cost", "irl")
         return "irl"
     msg = (
         f"{where}: {folder} is neither a FEATURE_DIR (feature.json), an ensemble folder (seed-*/feature.json) "

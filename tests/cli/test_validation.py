@@ -325,3 +325,28 @@ def test_the_writers_output_satisfies_the_schemas(chain: dict[str, Path]) -> Non
     read_table(chain["states"], "states", "testset")
     for member in sorted(chain["ensemble"].glob("seed-*")):
         read_json(member / "feature.json", "feature.json", "feature")
+
+
+def test_a_reward_term_validates_the_folder_it_names(feature: Path, tmp_path: Path) -> None:
+    folder = damaged_feature(feature, tmp_path, setting("architecture", None))
+    with pytest.raises(ArtefactError, match="architecture: expected a JSON object, got null"):
+        make_term(str(folder), 1.0)
+
+
+def test_weights_of_another_shape_are_refused(feature: Path, tmp_path: Path) -> None:
+    def extra_axis(tensors: dict[str, torch.Tensor]) -> None:
+        tensors["layer2.bias"] = tensors["layer2.bias"].reshape(1, 1, -1)
+
+    folder = damaged_weights(feature, tmp_path, extra_axis)
+    with pytest.raises(ArtefactError, match=r"do not match the architecture in feature\.json \(layer 2\)"):
+        load_feature(folder)
+
+
+def test_demonstrations_without_a_joint_column_are_refused(chain: dict[str, Path], tmp_path: Path) -> None:
+    from ferlctl.kinematics.model import RobotModel
+    from ferlctl.reward.demos import read_demos
+
+    demos = tmp_path / "demos.parquet"
+    rewrite(chain["traces"], demos, setting("dataset.kind", "demos"), column(JOINT, None))
+    with pytest.raises(ArtefactError, match=f"demonstrations without column\\(s\\) {JOINT}"):
+        read_demos(demos, RobotModel.load())
