@@ -14,6 +14,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
+from ferlctl.artefacts import validate
 from ferlctl.evaluate.maps import MapScene, scene_objects
 from ferlctl.evaluate.metrics import best_constant
 from ferlctl.evaluate.pages.numbers import mean_se, number
@@ -56,6 +57,7 @@ def test_table_learned_from_simulated_traces_reaches_mse_norm_below_005(
 def test_report_json_has_every_number(table_run: tuple[Path, list[Path], Path]) -> None:
     report_dir, features, _ = table_run
     report = json.loads((report_dir / "report.json").read_text())
+    validate(report, "report", "report.json")  # the writer and its schema agree
     assert report["clip"] is True
     assert report["ground_truth"] == "table"
     assert {Path(f["path"]).name for f in report["features"]} == {p.name for p in features}
