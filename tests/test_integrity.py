@@ -85,7 +85,14 @@ def pairs_like(rows: int = 500) -> tuple[pa.Table, dict[str, object]]:
             "distance": pa.array(rng.uniform(0, 1, rows)),
         }
     )
-    entry = {"schema": "ferlctl.pairs", "schema_version": 1, "joints": joints, "units": "rad", "count": rows}
+    entry = {
+        "schema": "ferlctl.pairs",
+        "schema_version": 1,
+        "joints": joints,
+        "units": "rad",
+        "count": rows,
+        "convention": "test",
+    }
     return table, {"pairs": entry, "provenance": provenance("pairs", [], {})}
 
 

@@ -30,9 +30,17 @@ def test_bad_inputs(tmp_path: Path) -> None:
     table = pq.read_table(states)
     bad = table.set_column(table.column_names.index("ee.x"), "ee.x", pa.array(np.r_[np.nan, np.zeros(11)]))
     pq.write_table(bad.replace_schema_metadata(table.schema.metadata), tmp_path / "nan.parquet")
-    assert_user_error(run_cli("learn-feature", tmp_path / "nan.parquet", "-o", tmp_path / "f"), 1, "non-finite")
+    assert_user_error(
+        run_cli("learn-feature", tmp_path / "nan.parquet", "-o", tmp_path / "f"),
+        1,
+        "column ee.x: expected finite numbers",
+    )
     labelled = line_states(tmp_path, [np.linspace(0, 1, 6), np.linspace(0, 1, 6)], [(1.5, None), (None, None)])
-    assert_user_error(run_cli("learn-feature", labelled, "-o", tmp_path / "f"), 1, "outside [0, 1]")
+    assert_user_error(
+        run_cli("learn-feature", labelled, "-o", tmp_path / "f"),
+        1,
+        "start_label: expected a number >= 0 and <= 1, got 1.5",
+    )
     short = line_states(tmp_path, [np.linspace(0, 1, 6), np.array([0.3])], [(None, None), (None, None)])
     assert_user_error(run_cli("learn-feature", short, "-o", tmp_path / "f"), 1, "single state")
     no_cols = table.drop_columns(["ee.y"]).replace_schema_metadata(table.schema.metadata)
