@@ -76,7 +76,8 @@ def workspace(session: TeachSession) -> Path:
     path = session.folder / WORKSPACE_FILE
     if not path.exists():
         result = testset_states(session.model, session.objects, WORKSPACE_STATES, seed=WORKSPACE_SEED, above_table=True)
-        write_table(path, result.table, result.metadata)
+        parameters = {"n": WORKSPACE_STATES, "seed": WORKSPACE_SEED, "above_table": True, "robot": session.model.source}
+        write_table(path, result.table, {**result.metadata, "provenance": provenance("testset", [], parameters)})
     return path
 
 
