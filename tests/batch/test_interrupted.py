@@ -77,7 +77,7 @@ def test_a_stopped_batch_leaves_no_process_and_no_partial_output(tmp_path: Path,
     assert not list(runs.rglob("feature.json"))  # the stopped stage wrote nothing
     assert not [p for p in runs.rglob("*") if ".ferlctl-" in p.name]  # and left no temporary
     for name in ("traces", "states"):  # what was done before stays whole
-        read_table(runs / "laptop" / f"{name}.parquet", name)
+        read_table(runs / "laptop" / f"{name}.parquet", name, name)  # validated against its schema
 
 
 class _Proc:

@@ -137,6 +137,9 @@ def test_correct_reads_the_artefact_as_the_recording_and_refuses_bad_input(pushe
     term = {"name": "laptop", "kind": "feature", "weight": 10, "range": 1.0, "path": "gone"}
     for name, broken, problem in (("gone", term, "gone does not exist"), ("nan", {**term, "weight": math.nan}, "nan")):
         bad = tmp_path / f"{name}.json"
-        bad.write_text(json.dumps({"schema": "ferlctl.reward", "schema_version": 1, "terms": [broken]}))
+        record = {"stage": "reward-init", "ferlctl_version": "0.1.0", "inputs": [], "parameters": {}}
+        bad.write_text(
+            json.dumps({"schema": "ferlctl.reward", "schema_version": 1, "terms": [broken], "provenance": record})
+        )
         assert_user_error(run_cli("correct", bad, artefact, "-o", out), 1, f"{name}.json", problem)
     assert not out.exists()

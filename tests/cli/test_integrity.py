@@ -195,6 +195,6 @@ def test_two_writers_of_the_same_output_leave_one_whole(chain: dict[str, Path], 
         assert shown.code == 0, shown.stderr
         assert sorted(p.name for p in target.iterdir()) == ["feature.json", "weights.safetensors"]
     else:
-        table, _ = read_table(target, "traces", ("dataset", "traces"))
+        table, _ = read_table(target, "traces", "traces")
         assert table.num_rows == 79
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary or set-aside output left

@@ -29,7 +29,12 @@ def test_bad_inputs_give_one_line_errors(tmp_path: Path) -> None:
     bad = good.copy()
     bad[1, 2] = np.inf
     write_traces(tmp_path / "inf.parquet", ["yaw", "lift", "wrist"], bad)
-    assert_user_error(run_cli("states", tmp_path / "inf.parquet", "--urdf", toy, "-o", out), 1, "non-finite")
+    assert_user_error(
+        run_cli("states", tmp_path / "inf.parquet", "--urdf", toy, "-o", out),
+        1,
+        "inf.parquet",
+        "column wrist: expected finite numbers",
+    )
     (tmp_path / "broken.urdf").write_text("<robot name='x'><link name='a'/><joint name='j' type='revolute'>")
     write_traces(tmp_path / "ok.parquet", ["yaw", "lift", "wrist"], good)
     assert_user_error(
@@ -49,7 +54,7 @@ def test_bad_inputs_give_one_line_errors(tmp_path: Path) -> None:
     write_traces(lacking, ["yaw", "lift", "wrist"], good)
     table = pq.read_table(lacking)
     meta = dict(table.schema.metadata)
-    meta[b"ferlctl.dataset"] = json.dumps({"joints": ["yaw", "lift", "wrist"], "objects": ["human"]}).encode()
+    meta[b"ferlctl.dataset"] = json.dumps({**json.loads(meta[b"ferlctl.dataset"]), "objects": ["human"]}).encode()
     pq.write_table(table.replace_schema_metadata(meta), lacking)
     assert_user_error(run_cli("states", lacking, "--urdf", toy, "-o", out), 1, "no position for human", "--scene")
     assert not out.exists()

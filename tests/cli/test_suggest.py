@@ -130,6 +130,6 @@ def test_reruns_and_bad_requests(chain: dict[str, Path], candidates: Path, tmp_p
     assert_user_error(too_many, 2, "-k 301", "300 candidate states")
     pq.write_table(pa.table({"x": [1.0]}), tmp_path / "plain.parquet")
     simulate = ("simulate", "traces", "--gt", "laptop", "--scene", SCENE, "-o", tmp_path / "r.mcap", "--starts")
-    assert_user_error(run_cli(*simulate, tmp_path / "plain.parquet"), 1, "plain.parquet", "j2s7s300_joint_1")
+    assert_user_error(run_cli(*simulate, tmp_path / "plain.parquet"), 1, "plain.parquet", "not a ferlctl starts")
     assert_user_error(run_cli(*simulate, candidates, "-n", "301"), 2, "-n 301", "choose between 1 and 300")
     assert not [p.name for p in (out, tmp_path / "s.html", tmp_path / "r.mcap") if p.exists()]

@@ -40,15 +40,30 @@ def recorded(feature: str) -> np.ndarray:
 
 
 def write_traces(path: Path, joints: list[str], q: np.ndarray, objects: dict[str, list[float]] | None = None) -> None:
+    """One trace of joint angles ``q`` as a traces artefact with the metadata ``ferlctl ingest`` writes."""
+    n = len(q)
     table = pa.table(
         {
-            "trace": pa.array(np.zeros(len(q), np.int32)),
-            "step": pa.array(np.arange(len(q), dtype=np.int32)),
+            "trace": pa.array(np.zeros(n, np.int32)),
+            "step": pa.array(np.arange(n, dtype=np.int32)),
+            "log_time_ns": pa.array(np.arange(n, dtype=np.int64) * 100_000_000),
+            "header_time_ns": pa.array([None] * n, pa.int64()),
             **{j: pa.array(q[:, i]) for i, j in enumerate(joints)},
         }
     )
+    dataset = {
+        "schema": "ferlctl.traces", "schema_version": 1, "kind": "traces", "order": "increasing",
+        "order_source": "default", "joints": joints, "units": "rad", "time_basis": "log", "topics": ["/joint_states"],
+        "trim_threshold_rad": 0.001, "objects": list(objects or {}), "trace_count": 1, "state_count": n,
+    }  # fmt: skip
+    trace = {
+        "trace": 0, "source": str(path), "source_index": 0, "source_trace": 0, "states": n, "start_ns": 0,
+        "end_ns": (n - 1) * 100_000_000, "duration_s": (n - 1) * 0.1, "start_label": None, "end_label": None,
+        "trimmed_start": 0, "trimmed_end": 0, "objects": objects or {},
+    }  # fmt: skip
+    record = {"stage": "ingest", "ferlctl_version": "0.1.0", "inputs": [], "parameters": {}}
     meta = {
-        b"ferlctl.dataset": json.dumps({"joints": joints, "objects": list(objects or {})}).encode(),
-        b"ferlctl.traces": json.dumps([{"trace": 0, "objects": objects or {}}]).encode(),
+        f"ferlctl.{k}".encode(): json.dumps(v).encode()
+        for k, v in (("dataset", dataset), ("traces", [trace]), ("provenance", record))
     }
     pq.write_table(table.replace_schema_metadata(meta), path)
