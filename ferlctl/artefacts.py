@@ -334,8 +334,9 @@ def _regular_file(path: Path, kind: str, missing: type[Exception]) -> None:
 def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[pa.Table, dict[str, Any]]:
     """Read a ferlctl Parquet artefact and its ``ferlctl.*`` metadata, validated against
     ``schemas/<schema>.schema.json`` as ``{columns: {name: arrow type}, <key>: <entry>...}`` (a mapping: the
-    schema of the first metadata key present, for readers taking several kinds); every column must be free of
-    nulls unless the schema's ``x-nullable`` names it and, when floating point, of NaN/inf."""
+    schema of the first metadata key present, for readers taking several kinds); the columns its metadata
+    names (the schema's ``x-columns``: ``<key>/<field>`` formatted by ``as``) must be there, and every column
+    free of nulls unless the schema's ``x-nullable`` names it and, when floating point, of NaN/inf."""
     path = Path(path)
     _regular_file(path, f"{kind} file", UsageError)
     try:  # one file, read directly: pq.read_table would import pyarrow.dataset and pandas (~0.4 s)
@@ -360,7 +361,11 @@ def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[
             raise ArtefactError(msg)
         schema = found
     validate({"columns": {f.name: str(f.type) for f in table.schema}, **meta}, schema, str(path))
-    nullable = _schema_document(schema).get("x-nullable", [])
+    document = _schema_document(schema)
+    for rule in document.get("x-columns", []):  # columns the metadata names: joints, cost terms
+        key, field_name = rule["names"].split("/")
+        require_columns(table, [rule["as"].format(name) for name in meta[key][field_name]], path, kind)
+    nullable = document.get("x-nullable", [])
     for field in table.schema:
         column = table.column(field.name)
         if column.null_count and field.name not in nullable:

@@ -98,9 +98,10 @@ def memory() -> int:
     return total
 
 
-def ensure_fits(count: int, per_item: int, what: str, *, parameter: str) -> None:
+def ensure_fits(count: int, per_item: int, what: str, *, parameter: str, value: object = None) -> None:
     """Refuse, before anything is allocated, ``count`` items of ``per_item`` bytes each that cannot fit in
-    :func:`memory`; ``what`` names the items ("test states"). An absurd size is one line at once, not minutes
+    :func:`memory`; ``what`` names the items ("test states"); ``parameter`` (and ``value``, when not ``count``)
+    the option the user would change. An absurd size is one line at once, not minutes
     of work and an out-of-memory kill."""
     have = memory()
     if count * per_item > have:
@@ -108,7 +109,7 @@ def ensure_fits(count: int, per_item: int, what: str, *, parameter: str) -> None
             f"{count:,} {what} need {count * per_item / 1e9:,.1f} GB; "
             f"at most {have // per_item:,} fit in the memory this machine has ({have / 1e9:,.1f} GB)"
         )
-        raise UsageError(msg, parameter=parameter, value=count)
+        raise UsageError(msg, parameter=parameter, value=count if value is None else value)
 
 
 def run_forked(

@@ -6,9 +6,11 @@ import atexit
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +75,18 @@ def run_cli(*args: object, cwd: Path | None = None) -> Result:
         atexit.register(shutil.rmtree, directory, ignore_errors=True)
     code, stdout, stderr = _warm[0].run(argv, Path(cwd or Path.cwd()).resolve(), CLI_ENV)
     return Result(code, stdout, stderr)
+
+
+def as_a_terminal_job(*ignored: signal.Signals) -> Callable[[], None]:
+    """A ``preexec_fn``: the child gets SIGINT and SIGTERM as a terminal's foreground job has them (default
+    actions), whatever this test run inherited (started as a shell's background job, it ignores SIGINT);
+    then ``ignored`` ones are ignored, as a background job's are."""
+
+    def reset() -> None:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN if signum in ignored else signal.SIG_DFL)
+
+    return reset
 
 
 def assert_user_error(result: Result, code: int, *fragments: str) -> None:

@@ -33,6 +33,12 @@ DEFAULT_CANDIDATES: tuple[tuple[str, ...], ...] = (
 )
 
 
+#: Upper bounds of the hyper-parameters, as feature.json's schema states them: a feature trained past them
+#: would be refused by its own reader (a loss curve of a million epochs is about 20 MB of JSON, under the
+#: 64 MiB any JSON read allows).
+LIMITS = {"layers": 64, "units": 65536, "epochs": 1_000_000}
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Hyper-parameters; defaults are the paper's appendix "FERL Training Details"."""
@@ -51,6 +57,8 @@ class TrainConfig:
         for name in ("layers", "units", "epochs", "batch"):
             if getattr(self, name) < 1:
                 raise UsageError("must be at least 1", parameter=name, value=getattr(self, name))
+            if getattr(self, name) > LIMITS.get(name, math.inf):
+                raise UsageError(f"must be at most {LIMITS[name]:,}", parameter=name, value=getattr(self, name))
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise UsageError("must be a positive number", parameter="lr", value=self.lr)
         if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
@@ -86,8 +94,10 @@ class LearnOptions:
     check_epochs: int = 10
 
     def __post_init__(self) -> None:
-        if self.selection_epochs < 1:
-            raise UsageError("must be at least 1", parameter="selection_epochs", value=self.selection_epochs)
+        for name in ("selection_epochs", "check_epochs"):
+            if not 1 <= getattr(self, name) <= LIMITS["epochs"]:
+                msg = f"must be between 1 and {LIMITS['epochs']:,}"
+                raise UsageError(msg, parameter=name, value=getattr(self, name))
         if self.selection_folds not in (1, 2):
             msg = "must be 1 (the paper's single split) or 2 (both halves held out in turn)"
             raise UsageError(msg, parameter="selection_folds", value=self.selection_folds)
@@ -97,8 +107,6 @@ class LearnOptions:
             raise UsageError("must be a positive number", parameter="equivalence_weight", value=self.equivalence_weight)
         if self.check_folds < 2:
             raise UsageError("must be at least 2", parameter="check_folds", value=self.check_folds)
-        if self.check_epochs < 1:
-            raise UsageError("must be at least 1", parameter="check_epochs", value=self.check_epochs)
         if self.trace_ids is not None and self.traces is not None:
             raise UsageError("give a number of traces or trace ids, not both", parameter="traces", value=self.traces)
         if self.trace_ids is not None and len(set(self.trace_ids)) != len(self.trace_ids):

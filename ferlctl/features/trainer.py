@@ -26,7 +26,7 @@ from ferlctl import runtime
 from ferlctl.errors import FeatureError
 from ferlctl.features import steps as compiled_steps
 from ferlctl.features.members import MemberData, TrainedMember, pack, partition, unpack
-from ferlctl.features.network import NEGATIVE_SLOPE, forward_raw
+from ferlctl.features.network import NEGATIVE_SLOPE, Architecture, forward_raw
 from ferlctl.features.slabs import Slabs
 from ferlctl.progress import SILENT
 from ferlctl.seeding import rng
@@ -128,6 +128,15 @@ def grouped_gradients(
     return first, others
 
 
+def _member_bytes(inputs: int, config: TrainConfig) -> int:
+    """Float32 bytes one member holds while it trains: weights, gradients and Adam's two moments, and a
+    batch's activations (both states of every tuple, kept for the backward pass)."""
+    shapes = Architecture(inputs, config.layers, config.units).shapes()
+    parameters = sum((fan_in + 1) * fan_out for fan_in, fan_out in shapes)
+    activations = 2 * config.batch * (inputs + 2 * config.units * config.layers)
+    return 4 * (4 * parameters + activations)
+
+
 def train_ensemble(
     x: np.ndarray | Sequence[np.ndarray],
     members: list[MemberData],
@@ -147,6 +156,9 @@ def train_ensemble(
         msg = "nothing to train"
         raise FeatureError(msg)
     inputs = [x] if isinstance(x, np.ndarray) else list(x)
+    widest = max(inputs[m.source].shape[1] for m in members)
+    what = f"networks of {config.layers} x {config.units} units"
+    runtime.ensure_fits(len(members), _member_bytes(widest, config), what, parameter="units", value=config.units)
     parts = partition(members, config, min(runtime.workers(), len(members)))
     if len(parts) == 1:
         return _train_flushed(inputs, members, config, progress)

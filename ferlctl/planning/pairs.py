@@ -155,10 +155,6 @@ def read_pairs(path: Path) -> Pairs:
     """Read a pairs Parquet back (checks columns and finiteness)."""
     table, meta = read_table(path, "pairs", "pairs")
     joints = [str(j) for j in meta["pairs"]["joints"]]
-    missing = [c for c in [*_columns(joints), "distance"] if c not in table.column_names]
-    if missing:
-        msg = f"{path}: pairs lack column(s) {', '.join(missing[:4])}"
-        raise ArtefactError(msg)
     if meta["pairs"]["count"] != table.num_rows:
         msg = f"{path}: pairs.count: expected {table.num_rows} (the rows), got {meta['pairs']['count']}"
         raise ArtefactError(msg)

@@ -83,14 +83,8 @@ def read_trajectories(path: Path) -> Trajectories:
     info = meta["trajectories"]
     joints, terms = [str(x) for x in info["joints"]], [str(x) for x in info["terms"]]
     b, n = int(info["pairs"]), int(info["waypoints"])
-    needed = ["pair", "waypoint", "t", *joints, *(f"cost.{t}" for t in terms), "total", "objective", "violation_m"]
-    missing = [c for c in needed if c not in table.column_names]
-    if missing or table.num_rows != b * n:
-        msg = (
-            f"{path}: trajectories lack column(s) {', '.join(missing[:4])}"
-            if missing
-            else f"{path}: expected {b * n} rows"
-        )
+    if table.num_rows != b * n:  # the schema requires the columns; it cannot count rows
+        msg = f"{path}: expected {b * n} rows"
         raise ArtefactError(msg)
     order = np.lexsort((table.column("waypoint").to_numpy(), table.column("pair").to_numpy()))
 

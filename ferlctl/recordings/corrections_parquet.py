@@ -109,11 +109,7 @@ def read_corrections(path: Path) -> Correction:
     if not isinstance(facts, dict) or facts.get("schema") != CORRECTIONS_SCHEMA or not isinstance(raw_plans, list):
         msg = f"{path}: not a ferlctl corrections artefact"
         raise ArtefactError(msg)
-    joints = [str(j) for j in facts.get("joints", [])]
-    missing = [c for c in ("push", "plan", "stamp_ns", "time_s", *joints) if c not in table.column_names]
-    if not joints or missing:
-        msg = f"{path}: the corrections table lacks column(s) {', '.join(missing) or 'of joints'}"
-        raise ArtefactError(msg)
+    joints = [str(j) for j in facts["joints"]]  # the schema requires them and their columns
     plans = [_artefact_plan(p, len(joints), str(path)) for p in raw_plans]
     push, owner = table["push"].to_numpy(), table["plan"].to_numpy()
     times, stamps = table["time_s"].to_numpy(), table["stamp_ns"].to_numpy()

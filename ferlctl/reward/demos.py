@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ferlctl.artefacts import read_table, require_columns
+from ferlctl.artefacts import read_table
 from ferlctl.errors import FeatureError, KinematicsError, UsageError
 from ferlctl.inputs import read_user_text
 from ferlctl.seeding import Stream, rng
@@ -66,7 +66,7 @@ def resample(trajectory: np.ndarray, count: int = WAYPOINTS) -> np.ndarray:
 def read_demos(path: Path, model: RobotModel, *, objects: Objects | None = None, waypoints: int = WAYPOINTS) -> Demos:
     """Every demonstration of a demos traces Parquet, resampled; ``objects`` (a scene's) fill in what the
     recordings do not state."""
-    table, meta = read_table(path, "demos", "traces")
+    table, meta = read_table(path, "demonstrations", "traces")
     dataset = meta["dataset"]
     if dataset.get("kind") != "demos":
         msg = f"{path}: holds {dataset.get('kind')}, not task demonstrations (ingest them with kind demos)"
@@ -75,7 +75,6 @@ def read_demos(path: Path, model: RobotModel, *, objects: Objects | None = None,
     if len(joints) != len(model.joint_names):
         msg = f"{path}: demonstrations have {len(joints)} joints, the robot {model.source} has {len(model.joint_names)}"
         raise KinematicsError(msg)
-    require_columns(table, ["trace", "step", *joints], path, "demonstrations")
     order = joints if set(joints) != set(model.joint_names) else list(model.joint_names)
     q = np.column_stack([table.column(j).to_numpy() for j in order]).astype(np.float64)
     trace, step = table.column("trace").to_numpy(), table.column("step").to_numpy()

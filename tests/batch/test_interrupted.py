@@ -14,6 +14,7 @@ import pytest
 
 from ferlctl.artefacts import read_table
 from tests.cli.test_signals import _alive, _children, _wait_until_training
+from tests.conftest import as_a_terminal_job
 
 from .helpers import DATA, REPO, env, tools
 
@@ -58,6 +59,7 @@ def test_a_stopped_batch_leaves_no_process_and_no_partial_output(tmp_path: Path,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=as_a_terminal_job(),  # noqa: PLW1509 - the child only sets dispositions
     )
     learn = _stage(make, "learn-feature")
     _wait_until_training(_Proc(learn))  # type: ignore[arg-type]  # the pid alone is what it watches

@@ -65,6 +65,33 @@ def test_absurd_ensembles_are_refused_before_the_seeds_are_listed(chain: dict[st
     assert rss < MAX_REFUSED_RSS_KB
 
 
+@pytest.mark.parametrize(
+    ("option", "value", "refusal"),
+    [
+        ("--epochs", 10**6 + 1, "must be at most 1,000,000"),  # its loss curve would outgrow feature.json's reader
+        ("--layers", 65, "must be at most 64"),  # feature.json's schema allows no deeper network
+        ("--check-epochs", 10**9, "must be between 1 and 1,000,000"),
+    ],
+)
+def test_training_past_what_feature_json_may_hold_is_refused(
+    chain: dict[str, Path], tmp_path: Path, option: str, value: int, refusal: str
+) -> None:
+    out = tmp_path / "f"
+    result = run_cli("learn-feature", chain["states"], "--subspace", "positions", option, value, "-o", out)
+    assert_user_error(result, 2, f"{option} {value}: {refusal}")
+    assert not out.exists()
+
+
+def test_networks_that_cannot_fit_are_refused_before_training(chain: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "f"
+    code, err, rss = _peak_rss_kb("learn-feature", chain["states"], *LEARN, "--units", 65536, "--layers", 64, "-o", out)
+    assert code == 2, err
+    assert err.startswith("error: --units 65536: 4 networks of 64 x 65536 units need ")  # check and final
+    assert " GB; at most 0 fit in the memory this machine has" in err
+    assert rss < MAX_REFUSED_RSS_KB
+    assert not out.exists()
+
+
 @pytest.mark.slow
 def test_a_segments_csv_listing_more_traces_than_a_recording_can_hold_is_refused(
     chain: dict[str, Path], tmp_path: Path

@@ -3,7 +3,9 @@ signal stays so, in the workers too; a SIGKILLed run takes its workers with it."
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli.conftest import SCENE
-from tests.conftest import run_cli
+from tests.cli.conftest import BAG, SCENE
+from tests.conftest import as_a_terminal_job, run_cli
 
 #: Long enough that the run is still training when the signal arrives (it is never waited out).
 LONG = ("--subspace", "positions", "--epochs", "100000")
@@ -22,18 +24,13 @@ LONG = ("--subspace", "positions", "--epochs", "100000")
 def _start(args: list[str], *, ignore_term: bool = False, ignore_int: bool = False) -> subprocess.Popen[str]:
     """ferlctl in its own process group (so a signal can go to it and its workers, as a terminal's Ctrl-C does)."""
     ignored = [s for s, on in ((signal.SIGTERM, ignore_term), (signal.SIGINT, ignore_int)) if on]
-
-    def ignore() -> None:
-        for signum in ignored:
-            signal.signal(signum, signal.SIG_IGN)
-
     return subprocess.Popen(
         [sys.executable, "-m", "ferlctl", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
-        preexec_fn=ignore if ignored else None,  # noqa: PLW1509 - the child only sets a disposition
+        preexec_fn=as_a_terminal_job(*ignored),  # noqa: PLW1509 - the child only sets dispositions
     )
 
 
@@ -188,19 +185,25 @@ def test_signals_a_background_job_ignores_stay_ignored_in_its_workers(chain: dic
 
 
 @pytest.fixture(scope="module")
-def stages(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Inputs of the planning and IRL stages: a reward, two start-goal pairs, two simulated demonstrations."""
+def stages(chain: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Inputs of the planning, IRL and evaluation stages: a reward, start-goal pairs (two, and 300 to plan
+    for a minute), two simulated demonstrations, a test set and an ensemble of 60 copies of one feature."""
     tmp = tmp_path_factory.mktemp("stages")
     made = {"reward": tmp / "r.json", "pairs": tmp / "p.parquet", "demos": tmp / "d.parquet", "scene": SCENE}
+    made |= {"many_pairs": tmp / "many.parquet", "testset": tmp / "test.parquet", "ensemble": tmp / "ens"}
     runs = [
         ("reward", "init", "--term", "table=1", "-o", made["reward"]),
         ("pairs", "-n", "2", "-o", made["pairs"]),
+        ("pairs", "-n", "300", "-o", made["many_pairs"]),
+        ("testset", "-n", "20000", "--scene", SCENE, "-o", made["testset"]),
         ("simulate", "demos", "--task", "1", "--scene", SCENE, "-n", "2", "-o", tmp / "d.mcap"),
         ("ingest", tmp / "d.mcap", "--kind", "demos", "-o", made["demos"]),
     ]
     for args in runs:
         done = run_cli(*args)
         assert done.code == 0, (args, done.stderr)
+    for seed in range(60):  # evaluated member by member: about a minute of work
+        shutil.copytree(chain["ensemble"] / "seed-0", made["ensemble"] / f"seed-{seed}")
     return made
 
 
@@ -209,6 +212,17 @@ STAGES = {
     "plan": ("plan", "{reward}", "--pairs", "{pairs}", "--iterations", "10000000"),
     "irl": ("irl", "{demos}", "--known", "table", "--scene", "{scene}", "--iterations", "10000000"),
     "learn-reward": ("learn-reward", "{demos}", "--feature", "table", "--scene", "{scene}", "--iterations", "10000000"),
+    "evaluate": ("evaluate", "{ensemble}", "--gt", "table", "--testset", "{testset}"),
+    "evaluate-reward": (
+        "evaluate-reward",
+        "{reward}",
+        "--gt-reward",
+        "{reward}",
+        "--testset",
+        "{testset}",
+        "--pairs",
+        "{many_pairs}",
+    ),
 }
 
 
@@ -228,3 +242,37 @@ def test_every_long_stage_ends_on_a_signal_with_nothing_written(
     assert proc.returncode == code, err
     assert err.strip() == f"error: {word}; nothing was written"
     assert sorted(os.listdir(tmp_path)) == []
+
+
+def _wait_until_reading(proc: subprocess.Popen[str], folder: Path) -> None:
+    """Until the process has one of the files in ``folder`` open: a signal then lands in the middle of its work."""
+    deadline = time.monotonic() + 120
+    while True:  # polled within a bound
+        with contextlib.suppress(FileNotFoundError, ProcessLookupError):
+            if any(os.readlink(fd).startswith(f"{folder}/") for fd in Path(f"/proc/{proc.pid}/fd").iterdir()):
+                return
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run never read its inputs"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")]
+)
+def test_ingest_ends_on_a_signal_mid_read_with_nothing_written(
+    tmp_path: Path, signum: int, code: int, word: str
+) -> None:
+    recordings = tmp_path / "recordings"  # a folder of 1,000 recordings, one trace each: ingest reads for seconds
+    recordings.mkdir()
+    for i in range(1000):
+        shutil.copy(BAG, recordings / f"trace-{i:04d}.bag")
+    output = tmp_path / "out" / "traces.parquet"
+    output.parent.mkdir()
+    proc = _start(["ingest", str(recordings), "--scene", str(SCENE), "-o", str(output)])
+    _wait_until_reading(proc, recordings)
+    os.killpg(proc.pid, signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert err.strip() == f"error: {word}; nothing was written"
+    assert sorted(os.listdir(output.parent)) == []
+    assert len(os.listdir(recordings)) == 1000  # the inputs untouched

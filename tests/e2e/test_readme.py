@@ -15,7 +15,7 @@ import pytest
 import typer.main
 
 from ferlctl.cli.app import app
-from tests.conftest import ROOT, SHARED, Result, run_cli
+from tests.conftest import ROOT, SHARED, Result, as_a_terminal_job, run_cli
 
 #: The pages whose blocks run, in order: a page may use what the README's tour and earlier pages wrote.
 PAGES = (
@@ -164,6 +164,7 @@ def serve_and_stop(words: list[str], cwd: Path) -> Result:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_a_terminal_job(),  # noqa: PLW1509 - the child only sets dispositions
     ) as proc:
         assert proc.stdout is not None
         seen = []
@@ -172,5 +173,8 @@ def serve_and_stop(words: list[str], cwd: Path) -> Result:
             if "http://" in line:
                 proc.send_signal(signal.SIGINT)
                 break
-        out, err = proc.communicate(timeout=120)
+        try:
+            out, err = proc.communicate(timeout=120)
+        finally:  # a server that outlives its Ctrl-C fails the test instead of hanging it
+            proc.kill()
     return Result(proc.returncode, "".join(seen) + out, err)

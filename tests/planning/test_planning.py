@@ -5,11 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import torch
 
 from ferlctl.artefacts import provenance
-from ferlctl.errors import UsageError
+from ferlctl.errors import ArtefactError, UsageError
+from ferlctl.features.suggest import read_starts
 from ferlctl.groundtruth import resolve
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.kinematics.model import RobotModel
@@ -218,3 +220,9 @@ def test_trajectories_round_trip(model: RobotModel, task_planner: Planner, tmp_p
     np.testing.assert_array_equal(back.total, scores.total)
     assert back.terms == ["coffee", "table", "laptop"]
     assert back.meta["trajectories"]["convention"].startswith("ferlctl")
+    table = pq.read_table(path)  # a term's cost column renamed, the footer kept: the metadata still names it
+    renamed = table.rename_columns([c.replace("cost.table", "cost.tabel") for c in table.column_names])
+    pq.write_table(renamed.replace_schema_metadata(table.schema.metadata), path)
+    for read in (read_trajectories, lambda p: read_starts(p, model.joint_names)):  # plans as --starts too
+        with pytest.raises(ArtefactError, match=r"plans\.parquet: \w+ without column\(s\) cost\.table"):
+            read(path)

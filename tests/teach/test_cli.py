@@ -15,7 +15,7 @@ from ferlctl.kinematics import RobotModel
 from ferlctl.scene import load_scene
 from ferlctl.teach import TeachSession
 from ferlctl.vocabulary import Order
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import as_a_terminal_job, assert_user_error, run_cli
 from tests.teach.conftest import LAPTOP, free_port
 
 
@@ -60,12 +60,16 @@ def test_ctrl_c_ends_it_cleanly_with_the_session_on_disk(tmp_path: Path) -> None
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_a_terminal_job(),  # noqa: PLW1509 - the child only sets dispositions
     ) as proc:
         assert proc.stdout is not None
         line = proc.stdout.readline()
         assert line.startswith("teaching page: http://127.0.0.1:"), (line, proc.stderr.read() if proc.stderr else "")
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=300)
+        try:
+            out, err = proc.communicate(timeout=300)
+        finally:  # a page that outlives its Ctrl-C fails the test instead of hanging it
+            proc.kill()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert "stopped; 1 saved trace(s)" in out
