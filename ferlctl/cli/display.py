@@ -6,6 +6,7 @@ Consoles never interpret markup: paths, topic names and parser messages come fro
 
 from __future__ import annotations
 
+import itertools
 import sys
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
@@ -73,13 +74,22 @@ def progress_bar(description: str) -> Iterator[ProgressBar]:
         yield ProgressBar(bar, description)
 
 
+#: Rows a result table shows; the rest are counted in its caption (a recording of 10^5 tiny traces would
+#: otherwise spend minutes laying out a table nobody reads; every row is in the artefact).
+MAX_ROWS = 50
+
+
 def table(title: str, columns: Sequence[str], rows: Iterable[Sequence[str]], *, right: Sequence[str] = ()) -> None:
-    """Print a result table on stdout."""
+    """Print a result table on stdout, its first :data:`MAX_ROWS` rows and a count of the others."""
     result = Table(title=title)
     for column in columns:
         result.add_column(column, justify="right" if column in right else "left")
-    for row in rows:
+    rows = iter(rows)
+    for row in itertools.islice(rows, MAX_ROWS):
         result.add_row(*row)
+    hidden = sum(1 for _ in rows)
+    if hidden:
+        result.caption = f"... and {hidden:,} more row(s), not shown"
     out.print(result)
 
 

@@ -36,6 +36,11 @@ class Segment:
     order: Order | None = None
 
 
+#: The most traces one recording may hold, by annotations or a segments CSV (a teaching session has tens; 10^5
+#: tiny traces ingest in about 30 s and under 1 GB, and every later stage keeps a record per trace).
+MAX_SEGMENTS = 100_000
+
+
 def _label(value: object, what: str, where: str) -> float | None:
     if value in (None, ""):
         return None
@@ -116,6 +121,9 @@ def from_annotations(
             msg = f"{where}: trace {event['trace']} has two {event['event']} events"
             raise RecordingError(msg)
         book[event["trace"]] = (stamp, event)
+        if len(book) > MAX_SEGMENTS:
+            msg = f"{where}: more than {MAX_SEGMENTS:,} traces in its annotations, more than one recording may hold"
+            raise RecordingError(msg)
     spans = {k: (starts[k][0] if k in starts else EARLIEST, ends[k][0] if k in ends else LATEST) for k in starts | ends}
     dropped = sorted(k for k, (t0, t1) in spans.items() if _damaged(losses, t0, t1))
     for k in dropped:
@@ -150,10 +158,6 @@ def from_annotations(
             )
         )
     return segments, dropped
-
-
-#: The most traces a segments CSV may list (a teaching session has tens; each trace becomes a table row group).
-MAX_SEGMENTS = 100_000
 
 
 def from_csv(path: Path, times: np.ndarray, losses: Sequence[Loss] = ()) -> tuple[list[Segment], list[int]]:

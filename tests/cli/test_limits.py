@@ -10,7 +10,11 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
+from ferlctl.cli.display import MAX_ROWS
 from ferlctl.recordings.segment import MAX_SEGMENTS
+from ferlctl.recordings.writers import Session, write_mcap
 from tests.conftest import assert_user_error, run_cli
 
 LEARN = ("--subspace", "positions", "--epochs", "1")
@@ -89,6 +93,32 @@ def test_networks_that_cannot_fit_are_refused_before_training(chain: dict[str, P
     assert err.startswith("error: --units 65536: 4 networks of 64 x 65536 units need ")  # check and final
     assert " GB; at most 0 fit in the memory this machine has" in err
     assert rss < MAX_REFUSED_RSS_KB
+    assert not out.exists()
+
+
+def _tiny_traces(path: Path, count: int) -> Path:
+    """A recording of ``count`` annotated traces of two states each, no stationary hold around them."""
+    rng = np.random.default_rng(count)
+    joints = [f"j2s7s300_joint_{j}" for j in range(1, 8)]
+    write_mcap(path, Session([rng.uniform(-1, 1, (2, 7)) for _ in range(count)], joints, rate_hz=100.0, hold=0))
+    return path
+
+
+def test_a_result_table_shows_its_first_rows_and_counts_the_others(tmp_path: Path) -> None:
+    recording = _tiny_traces(tmp_path / "many.mcap", MAX_ROWS + 7)
+    result = run_cli("ingest", recording, "-o", tmp_path / "t.parquet")
+    assert result.code == 0, result.stderr
+    assert f"many.mcap#{MAX_ROWS - 1} " in result.stdout
+    assert f"many.mcap#{MAX_ROWS} " not in result.stdout
+    assert "... and 7 more row(s), not shown" in result.stdout
+
+
+@pytest.mark.slow
+def test_a_recording_annotating_more_traces_than_one_may_hold_is_refused(tmp_path: Path) -> None:
+    recording = _tiny_traces(tmp_path / "many.mcap", MAX_SEGMENTS + 1)
+    out = tmp_path / "t.parquet"
+    result = run_cli("ingest", recording, "-o", out)
+    assert_user_error(result, 1, f"many.mcap: more than {MAX_SEGMENTS:,} traces in its annotations")
     assert not out.exists()
 
 
