@@ -49,7 +49,7 @@ def _stage(make: subprocess.Popen[str], name: str) -> int:
 @pytest.mark.parametrize(("signum", "word"), [(signal.SIGTERM, "terminated"), (signal.SIGINT, "interrupted")])
 def test_a_stopped_batch_leaves_no_process_and_no_partial_output(tmp_path: Path, signum: int, word: str) -> None:
     runs = tmp_path / "runs"
-    args = ["-f", "examples/experiments.mk", f"RUNS={runs}", "GT=laptop", "TRACES=2", "EPOCHS=10000000"]
+    args = ["-f", "examples/experiments.mk", f"RUNS={runs}", "GT=laptop", "TRACES=2", "EPOCHS=1000000"]
     args += ["SUBSPACE=positions", "TESTSET_N=200", f"RECORDING={DATA}/ros2/laptop", "SEEDS=0"]
     make = subprocess.Popen(
         ["make", "--no-print-directory", *args, *tools()],
