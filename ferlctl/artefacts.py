@@ -360,8 +360,16 @@ def read_table(path: Path, kind: str, schema: str | Mapping[str, str]) -> tuple[
             msg = f"{path}: not a ferlctl {kind} (metadata lacks {' or '.join(schema)})"
             raise ArtefactError(msg)
         schema = found
-    validate({"columns": {f.name: str(f.type) for f in table.schema}, **meta}, schema, str(path))
     document = _schema_document(schema)
+    other = next((key for key in document.get("x-other-kinds", []) if key in meta), None)
+    if other is not None:  # a later stage's artefact that carries this kind's metadata too: say which it is
+        msg = f"{path}: a {other} artefact, not {kind}"
+        raise ArtefactError(msg)
+    own = next(key for key in document["required"] if key != "columns")  # a schema names its kind's key first
+    if own not in meta:  # another kind of artefact altogether: say so before any of its columns is judged
+        msg = f"{path}: not {kind} (no ferlctl.{own} metadata; it holds {', '.join(sorted(meta)) or 'none'})"
+        raise ArtefactError(msg)
+    validate({"columns": {f.name: str(f.type) for f in table.schema}, **meta}, schema, str(path))
     for rule in document.get("x-columns", []):  # columns the metadata names: joints, cost terms
         key, field_name = rule["names"].split("/")
         require_columns(table, [rule["as"].format(name) for name in meta[key][field_name]], path, kind)

@@ -141,9 +141,6 @@ def build_states(
     progress: Progress = SILENT,
 ) -> StatesResult:
     """Raw states of every row of a traces table, keyed by its trace/step columns."""
-    if "states" in meta:
-        msg = f"{where}: a states artefact, not traces from ingest"
-        raise KinematicsError(msg)
     dataset, traces = meta["dataset"], meta["traces"]
     check_joints(model, list(dataset["joints"]), where)
     if not table.num_rows:  # an empty states file would only fail later, far from its cause

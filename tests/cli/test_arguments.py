@@ -66,14 +66,15 @@ def test_empty_and_odd_states(chain: dict[str, Path], tmp_path: Path) -> None:
         ("select-subspace", empty),
         ("apply", chain["ensemble"] / "seed-0", empty),
     ):
-        assert_user_error(run_cli(*command, "-o", tmp_path / "out"), 1, "no states")
+        # the rows were cut, the metadata kept: its counts say so
+        assert_user_error(run_cli(*command, "-o", tmp_path / "out"), 1, "state_count: expected 0 (the rows), got 79")
         assert not (tmp_path / "out").exists()
     column = "j2s7s300_link_1.x"
     texts = table.set_column(table.column_names.index(column), column, pa.array(["a"] * table.num_rows))
     odd = tmp_path / "odd.parquet"
     pq.write_table(texts, odd)
     assert_user_error(
-        run_cli("apply", chain["ensemble"] / "seed-0", odd, "-o", tmp_path / "v"), 1, column, "not numbers"
+        run_cli("apply", chain["ensemble"] / "seed-0", odd, "-o", tmp_path / "v"), 1, column, 'got "string"'
     )
     assert not (tmp_path / "v").exists()
 

@@ -8,9 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 import numpy as np
+import pytest
 
 from ferlctl.cli.display import MAX_ROWS
 from ferlctl.recordings.segment import MAX_SEGMENTS
