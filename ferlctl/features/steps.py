@@ -9,8 +9,10 @@ number is the same bit for bit; only the interpreter between them is C++. Compil
 No ``from __future__ import annotations`` here: TorchScript reads the annotations.
 """
 
+import contextlib
 import functools
 import warnings
+from collections.abc import Iterator
 from types import SimpleNamespace
 from typing import List, Optional, Tuple  # noqa: UP035 -- TorchScript's own spelling of the types
 
@@ -164,3 +166,13 @@ def compiled() -> SimpleNamespace:
             return SimpleNamespace(gradients=torch.jit.script(_gradients), run=torch.jit.script(_run))
     except Exception:  # whatever TorchScript refuses, the functions run as they are
         return SimpleNamespace(gradients=_gradients, run=_run)
+
+
+@contextlib.contextmanager
+def running() -> Iterator[None]:
+    """Where the steps run: in inference mode, so every kernel skips autograd's dispatch (no graph is built
+    anyway; 1.25x a step), and without the executor's optimisation, which profiles and rewrites the step on
+    its first two calls in every process (those then ran 1.9-2.6x slower) and gains nothing on CPU (no fusion).
+    The kernels are the same either way. Tensors made inside are inference tensors: keep them inside."""
+    with torch.inference_mode(), torch.jit.optimized_execution(False):  # type: ignore[attr-defined]
+        yield

@@ -251,24 +251,25 @@ def _train(
         ys, ws, active = batches["y"], batches["w"], batches["active"]
         counts = active.sum(1)
         for lo in range(0, len(idx), _BLOCK):
-            block = [
-                _F.embedding(idx[lo : lo + _BLOCK, start:stop], data.stacked[data.widths.index(width)])
-                for start, stop, width in slabs.groups
-            ]
-            weights, rest = slabs.params()
-            compiled_steps.compiled().run(
-                block,
-                ys[lo : lo + _BLOCK],
-                ws[lo : lo + _BLOCK],
-                None if bonus is None else bonus[lo : lo + _BLOCK],
-                active[lo : lo + _BLOCK],
-                counts[lo : lo + _BLOCK].tolist(),
-                weights,
-                rest,
-                slabs.first_grads(),
-                *slabs.compiled_state(),
-                hyper,
-            )
+            with compiled_steps.running():
+                block = [
+                    _F.embedding(idx[lo : lo + _BLOCK, start:stop], data.stacked[data.widths.index(width)])
+                    for start, stop, width in slabs.groups
+                ]
+                weights, rest = slabs.params()
+                compiled_steps.compiled().run(
+                    block,
+                    ys[lo : lo + _BLOCK],
+                    ws[lo : lo + _BLOCK],
+                    None if bonus is None else bonus[lo : lo + _BLOCK],
+                    active[lo : lo + _BLOCK],
+                    counts[lo : lo + _BLOCK].tolist(),
+                    weights,
+                    rest,
+                    slabs.first_grads(),
+                    *slabs.compiled_state(),
+                    hyper,
+                )
         for e, position in enumerate(alive):
             params = slabs.member(e)
             curves[position].append(ferl_loss(own[position], params, ranked[position].tuples, ranked[position].rows))

@@ -15,7 +15,7 @@ import torch
 from ferlctl import runtime
 from ferlctl.errors import FeatureError, FerlError
 from ferlctl.features import TrainConfig, steps, trainer
-from ferlctl.features.network import Architecture, forward_raw, init_member
+from ferlctl.features.network import Architecture, FeatureModule, forward_raw, init_member
 from ferlctl.features.trainer import (
     MemberData,
     epoch_batches,
@@ -246,3 +246,18 @@ def test_compiled_steps_equal_the_same_functions_run_as_python(monkeypatch: pyte
             assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
             assert a.losses == b.losses
         assert not torch.equal(scripted[0].params[0], init_member(Architecture(6, 2, units), 1)[0])
+
+
+def test_trained_members_are_ordinary_tensors_and_the_caller_keeps_its_modes() -> None:
+    """The steps run in inference mode without executor optimisation; what comes out must not be an inference
+    tensor (planning differentiates through a feature) and the caller's modes stay as they were."""
+    inputs, members = _mixed_members()
+    trained = train_ensemble(inputs, members, TrainConfig(epochs=2, units=8))
+    assert torch.is_grad_enabled()
+    assert not torch.is_inference_mode_enabled()
+    assert torch._C._get_graph_executor_optimize()
+    module = FeatureModule(trained[0].params, trained[0].minimum, trained[0].maximum)
+    x = torch.zeros(3, 6, requires_grad=True)
+    module(x).sum().backward()
+    assert x.grad is not None
+    assert not any(p.is_inference() for member in trained for p in member.params)
