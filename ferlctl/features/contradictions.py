@@ -132,7 +132,7 @@ def plan_checks(
             train_specs = [specs[t] for t in train]
             tuples = learning_tuples(train_specs, order, options)
             rows = np.concatenate([s.rows for s in train_specs])
-            members.append(MemberData(network_seed, tuples, rows, source, options.check_epochs))
+            members.append(MemberData(network_seed, tuples, rows, source, options.check_epochs, curve=False))
             folds.append((seed, held, train))
     return CheckPlan(folds, members)
 

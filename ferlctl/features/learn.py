@@ -194,7 +194,7 @@ def select_subspaces(
     inputs = [data.columns(list(candidate))[1] for candidate in candidates]
     # every candidate x run is one member of a single stacked training (they are independent)
     members = [
-        MemberData(seed, train_sets[r], train_rows[r], source=c)
+        MemberData(seed, train_sets[r], train_rows[r], source=c, curve=False)
         for c in range(len(candidates))
         for r, (seed, _train, _test) in enumerate(runs)
     ]

@@ -24,6 +24,8 @@ class MemberData:
 
     ``source`` picks the state matrix (of the ensemble's inputs) the rows index; ``epochs``, when set,
     replaces the configuration's (e.g. the trace check's networks beside a feature's, in one run).
+    ``curve``: record the loss after every epoch (a feature's loss curve); off for networks whose curve
+    nobody reads (selection's candidates, the trace check's folds), which then train without scoring it.
     """
 
     seed: int
@@ -31,6 +33,7 @@ class MemberData:
     rows: np.ndarray
     source: int = 0
     epochs: int | None = None
+    curve: bool = True
 
 
 @dataclass

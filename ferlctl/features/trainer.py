@@ -271,8 +271,9 @@ def _train(
                     hyper,
                 )
         for e, position in enumerate(alive):
-            params = slabs.member(e)
-            curves[position].append(ferl_loss(own[position], params, ranked[position].tuples, ranked[position].rows))
+            member = ranked[position]
+            if member.curve:
+                curves[position].append(ferl_loss(own[position], slabs.member(e), member.tuples, member.rows))
         progress.advance(1)
         done = [e for e, position in enumerate(alive) if (ranked[position].epochs or config.epochs) == epoch + 1]
         for e in done:

@@ -261,3 +261,20 @@ def test_trained_members_are_ordinary_tensors_and_the_caller_keeps_its_modes() -
     module(x).sum().backward()
     assert x.grad is not None
     assert not any(p.is_inference() for member in trained for p in member.params)
+
+
+def test_a_member_without_its_loss_curve_trains_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Selection's and the check's networks skip the per-epoch loss nobody reads; that changes no weight, in
+    this process or in a worker, and the curve is left empty."""
+    inputs, members = _mixed_members()
+    config = TrainConfig(epochs=3, units=8)
+    scored = train_ensemble(inputs, members, config)
+    quiet = [replace(m, curve=False) for m in members]
+    for workers in (1, 2):
+        monkeypatch.setattr(runtime, "_workers", workers)
+        unscored = train_ensemble(inputs, quiet, config)
+        for a, b in zip(scored, unscored, strict=True):
+            assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
+            assert (a.minimum, a.maximum) == (b.minimum, b.maximum)
+            assert a.losses
+            assert not b.losses
