@@ -28,6 +28,7 @@ import torch
 from benchmarks.plain_loop import seconds_per_epoch
 from benchmarks.table import Row
 from ferlctl import runtime
+from ferlctl.artefacts import provenance
 from ferlctl.evaluate.metrics import score_feature
 from ferlctl.evaluate.testset import make_testset
 from ferlctl.features import LearnOptions, StatesData, learn_features, load_feature, select_subspaces, write_features
@@ -158,7 +159,7 @@ def _mse_norms(data: StatesData, options: LearnOptions, gt: str, tmp: Path) -> d
     values: dict[str, list[float]] = {"unclipped": [], "clipped": []}
     for feature in learn_features(data, options):
         path = tmp / f"{gt}-{feature.member.seed}-{feature.groups[0]}"
-        write_features(path, [feature], data, options, 1, {"ferlctl_version": "bench"})
+        write_features(path, [feature], data, options, 1, provenance("learn-feature", [], {"benchmark": "learning"}))
         loaded = load_feature(path)
         x = torch.as_tensor(test_x[:, [layout.columns.index(c) for c in loaded.columns]])
         for clip, key in ((False, "unclipped"), (True, "clipped")):
