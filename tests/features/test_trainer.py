@@ -15,7 +15,7 @@ import torch
 from ferlctl import runtime
 from ferlctl.errors import FeatureError, FerlError
 from ferlctl.features import TrainConfig, steps, trainer
-from ferlctl.features.network import Architecture, forward_raw, init_member
+from ferlctl.features.network import Architecture, FeatureModule, forward_raw, init_member
 from ferlctl.features.trainer import (
     MemberData,
     epoch_batches,
@@ -246,3 +246,35 @@ def test_compiled_steps_equal_the_same_functions_run_as_python(monkeypatch: pyte
             assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
             assert a.losses == b.losses
         assert not torch.equal(scripted[0].params[0], init_member(Architecture(6, 2, units), 1)[0])
+
+
+def test_trained_members_are_ordinary_tensors_and_the_caller_keeps_its_modes() -> None:
+    """The steps run in inference mode without executor optimisation; what comes out must not be an inference
+    tensor (planning differentiates through a feature) and the caller's modes stay as they were."""
+    inputs, members = _mixed_members()
+    trained = train_ensemble(inputs, members, TrainConfig(epochs=2, units=8))
+    assert torch.is_grad_enabled()
+    assert not torch.is_inference_mode_enabled()
+    assert torch._C._get_graph_executor_optimize()
+    module = FeatureModule(trained[0].params, trained[0].minimum, trained[0].maximum)
+    x = torch.zeros(3, 6, requires_grad=True)
+    module(x).sum().backward()
+    assert x.grad is not None
+    assert not any(p.is_inference() for member in trained for p in member.params)
+
+
+def test_a_member_without_its_loss_curve_trains_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Selection's and the check's networks skip the per-epoch loss nobody reads; that changes no weight, in
+    this process or in a worker, and the curve is left empty."""
+    inputs, members = _mixed_members()
+    config = TrainConfig(epochs=3, units=8)
+    scored = train_ensemble(inputs, members, config)
+    quiet = [replace(m, curve=False) for m in members]
+    for workers in (1, 2):
+        monkeypatch.setattr(runtime, "_workers", workers)
+        unscored = train_ensemble(inputs, quiet, config)
+        for a, b in zip(scored, unscored, strict=True):
+            assert all(torch.equal(p, q) for p, q in zip(a.params, b.params, strict=True))
+            assert (a.minimum, a.maximum) == (b.minimum, b.maximum)
+            assert a.losses
+            assert not b.losses
