@@ -80,6 +80,7 @@ class TeachApp:
         self.slice_drawn: tuple[str, float] | None = None  # the slice position drawn last
         self._slice_wanted = threading.Condition(self.lock)
         self._slice_request: tuple[str, float] | None = None
+        self._slice_computing: tuple[str, float] | None = None  # taken by the slice's thread, not drawn yet
         self._slices: dict[tuple[str, float], learning.SliceStates] = {}  # each position's states, computed once
         self._workspace: States | None = None
         self._features: dict[str, list[LoadedFeature] | None] = {}  # per task, read once per learning
@@ -288,7 +289,9 @@ class TeachApp:
             return self._slice_wanted.wait_for(lambda: self.slice_drawn == self.slice, timeout)
 
     def _want_slice(self) -> None:
-        if self._loaded(self.task) is not None:
+        """Ask the slice's thread for the slice where it is now, unless it is computing that one already (it
+        draws it with the feature loaded when it is done; a second request would only redraw it)."""
+        if self._loaded(self.task) is not None and self.slice != self._slice_computing:
             self._slice_request = self.slice
             self._slice_wanted.notify_all()
 
@@ -300,27 +303,37 @@ class TeachApp:
                 if self._closed:
                     return
                 where, self._slice_request = self._slice_request, None
+                self._slice_computing = where
             assert where is not None
             try:
-                cut = self._slices.get(where) or learning.slice_states(self.session, self.workspace(), *where)
-            except FerlError as err:
+                self._compute_and_draw(where)
+            finally:  # also when the computation failed
                 with self.lock:
-                    self._say(f"The slice could not be computed: {err.message}")
-                continue
-            self._slices.pop(where, None)
-            self._slices[where] = cut  # the newest last; the oldest is dropped past SLICES_KEPT
-            if len(self._slices) > SLICES_KEPT:
-                del self._slices[next(iter(self._slices))]
+                    self._slice_computing = None
+
+    def _compute_and_draw(self, where: tuple[str, float]) -> None:
+        """The slice's states at ``where`` (computed once, outside the lock), drawn if still wanted there."""
+        try:
+            cut = self._slices.get(where) or learning.slice_states(self.session, self.workspace(), *where)
+        except FerlError as err:
             with self.lock:
-                task = self.tasks[self.task]
-                loaded = self._loaded(task.name)
-                if self.view != "slice" or self.slice != where or loaded is None:
-                    continue
-                draw_slice(self.server.scene, learning.on_slice(loaded, cut, task.name if task.practice else None), cut)
-                self.slice_drawn = where
-                self.status.slice = f"Slice {where[0]} = {where[1]:.3g} m: {len(cut.states.x)} cells the arm reaches."
-                self._slice_wanted.notify_all()
-                self._changed()
+                self._say(f"The slice could not be computed: {err.message}")
+            return
+        self._slices.pop(where, None)
+        self._slices[where] = cut  # the newest last; the oldest is dropped past SLICES_KEPT
+        if len(self._slices) > SLICES_KEPT:
+            del self._slices[next(iter(self._slices))]
+        with self.lock:
+            self._slice_computing = None  # from here a request for ``where`` is a new one (a newer feature)
+            task = self.tasks[self.task]
+            loaded = self._loaded(task.name)
+            if self.view != "slice" or self.slice != where or loaded is None:
+                return
+            draw_slice(self.server.scene, learning.on_slice(loaded, cut, task.name if task.practice else None), cut)
+            self.slice_drawn = where
+            self.status.slice = f"Slice {where[0]} = {where[1]:.3g} m: {len(cut.states.x)} cells the arm reaches."
+            self._slice_wanted.notify_all()
+            self._changed()
 
     def learn(self, members: int = 1) -> threading.Thread:
         """Train the task's feature in the background (``members`` > 1: an ensemble, for asking)."""
