@@ -67,6 +67,22 @@ def _show(chain: Chain, artefact: Path, out: Path) -> tuple[object, ...]:
     return ("show", artefact)
 
 
+def _plan_irl_reward(chain: Chain, artefact: Path, out: Path) -> tuple[object, ...]:
+    """Plan the chain's pairs under an IRL reward folder's REWARD.json (one iteration: the read is the test)."""
+    return (
+        "plan",
+        artefact / "REWARD.json",
+        "--scene",
+        SCENE,
+        "--pairs",
+        chain.path("pairs"),
+        "--iterations",
+        "1",
+        "-o",
+        out,
+    )
+
+
 READERS: dict[str, Reader] = {
     "states<-traces": Reader("traces", "", _parquet, lambda c, a, o: ("states", a, "-o", o), "states"),
     "learn-feature<-states": Reader(
@@ -249,18 +265,7 @@ READERS: dict[str, Reader] = {
         "irl",
         "irl/weights.safetensors",
         weight_mutations,
-        lambda c, a, o: (
-            "plan",
-            a / "REWARD.json",
-            "--scene",
-            SCENE,
-            "--pairs",
-            c.path("pairs"),
-            "--iterations",
-            "1",
-            "-o",
-            o,
-        ),
+        _plan_irl_reward,
         "trajectories",
         slow=True,
     ),
@@ -268,18 +273,7 @@ READERS: dict[str, Reader] = {
         "irl",
         "REWARD.json",
         json_mutations,
-        lambda c, a, o: (
-            "plan",
-            a / "REWARD.json",
-            "--scene",
-            SCENE,
-            "--pairs",
-            c.path("pairs"),
-            "--iterations",
-            "1",
-            "-o",
-            o,
-        ),
+        _plan_irl_reward,
         "trajectories",
         slow=True,
     ),
