@@ -159,10 +159,10 @@ def run_forked(
                         on_tick(task)
                     buffer += chunk[ticks:]
                     continue
-                open_fds.discard(fd)
+                pid, children[fd] = children[fd][1], (task, 0)  # first: a signal from here on must not make
+                open_fds.discard(fd)  # the cleanup below close its pipe again or wait for it once it is reaped
                 os.close(fd)
-                _, status = os.waitpid(children[fd][1], 0)
-                children[fd] = (task, 0)
+                _, status = os.waitpid(pid, 0)
                 results[task] = _outcome(bytes(buffers[fd]), status, describe(task))
         return [results[task] for task in range(len(tasks))]
     finally:
