@@ -133,15 +133,19 @@ def run_forked(
     try:
         for task, work in enumerate(tasks):
             read_fd, write_fd = os.pipe()
+            # Ctrl-C and SIGTERM wait until the child has its own dispositions: a signal raised in it before
+            # would unwind the parent's stack there (this cleanup, then a second error line)
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
             pid = os.fork()
             if pid == 0:  # the child: never returns
                 os.close(read_fd)
                 os.close(held)
                 _die_with(parent, lifeline)
-                _child(work, write_fd)
-            os.close(write_fd)
-            children[read_fd] = (task, pid)
+                _child(work, write_fd, mask)
+            children[read_fd] = (task, pid)  # known to the cleanup before a signal can arrive
             buffers[read_fd] = bytearray()
+            os.close(write_fd)
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         results: dict[int, bytes] = {}
         open_fds = set(children)
         while open_fds:
@@ -200,6 +204,9 @@ def _parent_death_signal() -> bool:
         return False
 
 
+#: The signals that stop a run: the parent reports them, its forked children just end.
+_STOPS = {signal.SIGINT, signal.SIGTERM}
+
 #: ``prctl`` option (linux/prctl.h): the signal a process gets when its parent dies.
 _PR_SET_PDEATHSIG = 1
 
@@ -211,12 +218,14 @@ def _await_eof(fd: int) -> NoReturn:
     os._exit(1)
 
 
-def _child(work: Callable[[Callable[[], None]], bytes], fd: int) -> NoReturn:
-    """A forked child's whole life: run the task, write ticks and the outcome to ``fd``, leave."""
+def _child(work: Callable[[Callable[[], None]], bytes], fd: int, mask: set[int | signal.Signals]) -> NoReturn:
+    """A forked child's whole life: run the task, write ticks and the outcome to ``fd``, leave. It starts with
+    :data:`_STOPS` blocked and unblocks them (``mask``: the parent's) once they end it without a word."""
     code = 0
-    for signum in (signal.SIGINT, signal.SIGTERM):  # the parent reports a signal and reaps the children;
+    for signum in _STOPS:  # the parent reports a signal and reaps the children;
         if signal.getsignal(signum) is not signal.SIG_IGN:  # one ignored since the run began stays ignored
             signal.signal(signum, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     # Fresh stdio objects: a parent thread (a progress bar) may have held the old ones' locks at fork time.
     sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115 -- lives as long as the child
     sys.stderr = open(2, "w", closefd=False)  # noqa: SIM115
