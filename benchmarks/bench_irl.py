@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from benchmarks.table import Row
+from ferlctl.artefacts import provenance
 from ferlctl.evaluate.rewards import demo_distance, reward_accuracy
 from ferlctl.evaluate.testset import make_testset
 from ferlctl.kinematics.model import RobotModel
@@ -56,7 +57,7 @@ def run() -> list[Row]:
     alone = time.process_time() - start
     states, layout = make_testset(model, scene.objects, 10_000, seed=0)
     with tempfile.TemporaryDirectory() as tmp:
-        reward = read_reward(write_irl_rewards(Path(tmp) / "reward", [result], {"stage": "benchmark"})[0])
+        reward = read_reward(write_irl_rewards(Path(tmp) / "reward", [result], provenance("irl", [], {"benchmark": "irl"}))[0])
         mse = reward_accuracy(reward, true_reward(TASKS[1]), states, layout)
         distance = demo_distance(reward, demos, model=model)
     batch = {}

@@ -121,6 +121,9 @@ class MapScene:
         return image
 
 
+COLOURBAR_LABEL = "feature value, mean per cell (grey: no test state)"
+
+
 def colourbar(figure: Figure, image: AxesImage, axes: Any) -> None:
     """The one colour scale every map of a figure shares."""
-    figure.colorbar(image, ax=axes, shrink=0.9, label="feature value, mean per cell (grey: no test state)")
+    figure.colorbar(image, ax=axes, shrink=0.9, label=COLOURBAR_LABEL)

@@ -28,10 +28,11 @@ def pyplot() -> ModuleType:
     return plt
 
 
-def png(figure: Figure) -> str:
-    """The figure as base64 PNG (100 dpi, tight), closed afterwards."""
+def png(figure: Figure, *, tight: bool = True) -> str:
+    """The figure as base64 PNG (100 dpi; cropped to what it draws unless the figure laid itself out: ``tight``
+    draws it twice), closed afterwards."""
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
+    figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight" if tight else None)
     pyplot().close(figure)
     return base64.b64encode(buffer.getvalue()).decode()
 
