@@ -57,7 +57,9 @@ def run() -> list[Row]:
     alone = time.process_time() - start
     states, layout = make_testset(model, scene.objects, 10_000, seed=0)
     with tempfile.TemporaryDirectory() as tmp:
-        reward = read_reward(write_irl_rewards(Path(tmp) / "reward", [result], provenance("irl", [], {"benchmark": "irl"}))[0])
+        reward = read_reward(
+            write_irl_rewards(Path(tmp) / "reward", [result], provenance("irl", [], {"benchmark": "irl"}))[0]
+        )
         mse = reward_accuracy(reward, true_reward(TASKS[1]), states, layout)
         distance = demo_distance(reward, demos, model=model)
     batch = {}
