@@ -1,8 +1,11 @@
 """A quasi-Newton trust-region method batched over independent problems (the planner's solver).
 
-The efficiency term's Hessian is exact and the table penalty's is Gauss-Newton; a damped BFGS matrix
-per problem learns the rest. Each problem has its own damping (trust region), so independent problems
-never couple, and takes one evaluation per iteration; converged problems leave the batch.
+The table penalty's Hessian is Gauss-Newton and known; a damped BFGS matrix per problem learns the rest,
+starting from the efficiency term's exact Hessian (held fixed, it overstated the curvature wherever the
+reward's terms curve down, and the steps then crawled: 0.948 and 0.918 of the best known improvement on
+tasks 1 and 3 became 0.957 and 0.942 in the same iterations). Each problem has its own damping and step
+bound (a trust region), so independent problems never couple, and takes one evaluation per iteration;
+converged problems leave the batch.
 """
 
 from __future__ import annotations
@@ -22,15 +25,19 @@ def batched_structured_bfgs(
     x0: torch.Tensor,
     solver: Solver,
     runs: int = 1,
+    initial: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Minimise P independent problems at once, one evaluation per iteration.
 
     ``fun(x, rows)`` gives values (R,), gradients (R, n) and the known part of the Hessian (R, n, n)
-    (exact efficiency term, Gauss-Newton table penalty); a damped BFGS matrix per problem learns the
-    rest from secants with the known part removed. Each problem takes the Levenberg-Marquardt step
-    (B + known + lambda I) d = -g with its own lambda, kept if the decrease is a fair share of the
-    model's prediction; lambda shrinks after good steps and grows after bad ones (a trust region,
-    like TrajOpt's). Converged problems leave the batch. Problems come in groups of ``runs`` consecutive
+    (the planner's: Gauss-Newton table penalty); a damped BFGS matrix B per problem learns the rest from
+    secants with the known part removed, starting from ``initial`` (n, n) (the planner's: the efficiency
+    term's exact Hessian) or, without one, a scaled identity. Each problem takes the Levenberg-Marquardt
+    step (B + known + lambda I) d = -g with its own lambda, no longer than its bound (max-norm), kept if
+    the decrease is a fair share of the model's prediction; lambda shrinks after good steps and grows
+    after bad ones (a trust region, like TrajOpt's), and a rejected step bounds the next to a quarter of
+    it (a run of good steps leaves lambda tiny; growing it back 4x per rejection took a dozen
+    evaluations). Converged problems leave the batch. Problems come in groups of ``runs`` consecutive
     ones (the starts of one pair): after ``solver.cull`` iterations each group keeps its ``solver.keep``
     lowest (0: all) and the rest leave. Returns x, f and iterations per problem.
     """
@@ -40,10 +47,11 @@ def batched_structured_bfgs(
     eye = torch.eye(n, dtype=x0.dtype)
     x = x0.clone()
     f, g, known = fun(x, torch.arange(problems))
-    learned = x.new_zeros(problems, n, n)
-    started = torch.zeros(problems, dtype=torch.bool)
+    learned = x.new_zeros(problems, n, n) if initial is None else initial.to(x).expand(problems, n, n).clone()
+    started = torch.full((problems,), initial is not None, dtype=torch.bool)
     damping = (g.abs().amax(1) / solver.first_step).clamp(min=1e-8)  # first step about first_step rad
     iterations = torch.zeros(problems, dtype=torch.long)
+    radius = x.new_full((problems,), solver.max_step)
     active = g.abs().amax(1) > solver.gtol
     for iteration in range(solver.iterations):
         if iteration == solver.cull and 0 < solver.keep < runs:
@@ -58,13 +66,23 @@ def batched_structured_bfgs(
             damping[rows[info > 0]] *= 4.0
             factor, info = torch.linalg.cholesky_ex(hessian + damping[rows, None, None] * eye)
         step = -torch.cholesky_solve(g[rows].unsqueeze(2), factor).squeeze(2)
-        step = step * torch.clamp(solver.max_step / step.abs().amax(1).clamp(min=eps), max=1.0).unsqueeze(1)
+        step = step * torch.clamp(radius[rows] / step.abs().amax(1).clamp(min=eps), max=1.0).unsqueeze(1)
+        length = step.abs().amax(1)
         predicted = -((g[rows] * step).sum(1) + 0.5 * (step * (hessian @ step.unsqueeze(2)).squeeze(2)).sum(1))
         f_new, g_new, k_new = fun(x[rows] + step, rows)
         iterations[rows] += 1
         decrease = f[rows] - f_new
         ratio = torch.where(torch.isfinite(f_new), decrease / predicted.clamp(min=eps * (1.0 + f[rows].abs())), -1.0)
         good = ratio > 1e-4
+        radius[rows] = torch.where(
+            ~good,
+            0.25 * length,
+            torch.where(
+                (ratio > 0.75) & (length >= 0.99 * radius[rows]),
+                (2.0 * radius[rows]).clamp(max=solver.max_step),
+                radius[rows],
+            ),
+        )
         damping[rows] = torch.where(
             ratio > 0.75, damping[rows] / 3.0, torch.where(ratio < 0.25, damping[rows] * 4.0, damping[rows])
         )

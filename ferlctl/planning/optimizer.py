@@ -345,12 +345,12 @@ class Planner(Generic[CostT]):
                 cost, penalty, points, below = self._parts(knots, weight, mine, own)
                 total = cost + penalty
                 (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
-                known = efficiency.repeat(len(rows), 1, 1)
+                known = efficiency.new_zeros(len(rows), *efficiency.shape)
                 if below.numel() and bool((below > 0).any()):
                     (dz,) = torch.autograd.grad(below.sum(), points)
                     rows_j = torch.einsum("nk,pnj->pnkj", inner_weights, dz[:, self.waypoint_rows]).flatten(2)
                     known = known + 2.0 * weight * rows_j.transpose(1, 2) @ rows_j
             return total.detach().double(), grad.double(), known.double()
 
-        x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver, runs)
+        x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver, runs, efficiency.double())
         return x.to(self.dtype), f, iterations

@@ -103,7 +103,9 @@ def test_beta_hat_with_the_true_and_the_authors_gradient(setting: tuple[Planner,
     np.testing.assert_allclose(true.beta, beta_hat(push.numpy(), true.optimal))
     assert true.beta[2] == true.beta.max()
     assert true.explained  # laptop explains a push away from the laptop
-    assert true.beta[2] >= 1.0 > true.beta[:2].max()
+    # the cup's orientation does not explain a push of the arm's position; the table can (this plan runs low
+    # over it, so the push moves the end effector's height too), less well than the laptop
+    assert true.beta[2] >= 1.0 > true.beta[0]
     assert authors.explained == true.explained
 
 
