@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import resource
 import subprocess
 import sys
 import tempfile
@@ -115,6 +116,30 @@ def _floor(inputs: int, tuples: list[int], options: LearnOptions) -> tuple[float
     return flop / (rate * runtime.cores()), flop, rate
 
 
+def _import_seconds() -> float:
+    """CPU seconds a Python process spends importing torch (beyond starting Python), best of 3."""
+
+    def cpu(code: str) -> float:
+        start = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([sys.executable, "-c", code], check=True)
+        end = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return end.ru_utime + end.ru_stime - start.ru_utime - start.ru_stime
+
+    return min(cpu("import torch") - cpu("pass") for _ in range(3))
+
+
+def _one_floor(laptop: StatesData, options: LearnOptions, tuples: int) -> Row:
+    """What one feature cannot go below on one core: importing torch, and its final network's multiply-adds
+    (sequential steps: one network, one core) at this machine's matmul rate; selection and the check add to it."""
+    _, x = laptop.columns(["positions"])
+    seconds, flop, rate = _floor(x.shape[1], [tuples], options)
+    importing = _import_seconds()
+    seconds *= runtime.cores()  # one network's steps run on one core
+    figure = "learn-feature laptop, 10 traces, 1 seed: floor (import torch + the final network's arithmetic)"
+    note = f"import {importing:.2f} s + {flop / 1e9:.0f} GFLOP at {rate / 1e9:.1f} GFLOP/s, one core ({seconds:.2f} s)"
+    return Row("learning", figure, importing + seconds, "s", note=note)
+
+
 def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     """Laptop at 10 traces: one feature's training, whole processes for one feature and the 10-seed ensemble."""
     options = LearnOptions(subspace=["positions"], traces=10, seeds=(0,))
@@ -124,6 +149,7 @@ def _speed(laptop: StatesData, states: Path, tmp: Path) -> list[Row]:
     training = time.process_time() - start
     figure = f"learn-feature laptop, 10 traces, 1 seed: training ({len(learned.tuples):,} tuples)"
     rows = [Row("learning", figure, training, "s", BASELINE, plain_one, "in-process, one thread")]
+    rows.append(_one_floor(laptop, options, len(learned.tuples)))
     one_runs: tuple[tuple[str, tuple[object, ...]], ...] = (
         ("defaults (selection, trace check)", ()),
         ("--subspace positions", ("--subspace", "positions")),

@@ -37,7 +37,7 @@ def _stage(make: subprocess.Popen[str], name: str) -> int:
         for pid in _descendants(make.pid):
             try:
                 words = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-            except FileNotFoundError:
+            except (FileNotFoundError, ProcessLookupError):  # it ended between the listing and the read
                 continue
             if b"ferlctl" in words and name.encode() in words:
                 return pid

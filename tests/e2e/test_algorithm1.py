@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ferlctl.planning import read_pairs
+from ferlctl.planning.problem import PLAN
 from ferlctl.reward import read_reward
 from ferlctl.reward.cost import reward_planner
 from ferlctl.scene import load_scene
@@ -38,8 +39,10 @@ def test_push_traces_learn_expand_and_plan_better(shared: Path, tmp_path: Path) 
     assert run_cli("pairs", "-n", "100", "--seed", "4", "-o", pairs).code == 0
     chosen, objects = read_pairs(pairs), load_scene(SCENE).objects
     judge = reward_planner(read_reward(truth), objects)
-    costs = {}
-    for name, path in (("initial", initial), ("updated", updated)):
-        plans = reward_planner(read_reward(path), objects).plan(chosen.starts, chosen.goals)
-        costs[name] = judge.score(plans.waypoints).total
+    costs, laptop = {}, {}
+    for name, path in (("initial", initial), ("updated", updated)):  # planned as `plan` plans, by default
+        plans = reward_planner(read_reward(path), objects).plan(chosen.starts, chosen.goals, PLAN)
+        scores = judge.score(plans.waypoints)
+        costs[name], laptop[name] = scores.total, scores.costs[:, scores.names.index("laptop")]
+    assert np.mean(laptop["updated"]) < 0.5 * np.mean(laptop["initial"])  # the plans keep away from the laptop
     assert np.mean(costs["updated"]) < np.mean(costs["initial"])
