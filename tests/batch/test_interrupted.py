@@ -61,15 +61,19 @@ def test_a_stopped_batch_leaves_no_process_and_no_partial_output(tmp_path: Path,
         start_new_session=True,
         preexec_fn=as_a_terminal_job(),  # noqa: PLW1509 - the child only sets dispositions
     )
-    learn = _stage(make, "learn-feature")
-    _wait_until_training(_Proc(learn))  # type: ignore[arg-type]  # the pid alone is what it watches
-    os.killpg(make.pid, signum)  # to make alone, a SIGTERM stops at the shell of the recipe: signal the group
+    learn = None
     try:
+        learn = _stage(make, "learn-feature")
+        _wait_until_training(_Proc(learn))  # type: ignore[arg-type]  # the pid alone is what it watches
+        os.killpg(make.pid, signum)  # to make alone, a SIGTERM stops at the shell of the recipe: signal the group
         _, err = make.communicate(timeout=300)
-    finally:
-        for pid in [learn, *_descendants(make.pid)]:  # never leave a stage training on a failure
+    finally:  # never leave a stage training on a failure (a million epochs ran on for 25 minutes once)
+        for pid in [*([learn] if learn else []), *_descendants(make.pid)]:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+        if make.poll() is None:
+            os.killpg(make.pid, signal.SIGKILL)
+            make.wait()
     assert make.returncode != 0, err
     assert "Traceback" not in err
     assert f"error: {word}; nothing was written" in err
