@@ -2,8 +2,8 @@
 
 The table penalty's Hessian is Gauss-Newton and known; a damped BFGS matrix per problem learns the rest,
 starting from the efficiency term's exact Hessian (held fixed, it overstated the curvature wherever the
-reward's terms curve down, and the steps then crawled: 0.948 and 0.918 of the best known improvement on
-tasks 1 and 3 became 0.957 and 0.942 in the same iterations). Each problem has its own damping and step
+reward's terms curve down, and the steps then crawled: 0.944 and 0.906 of the best known improvement on
+tasks 1 and 3 became 0.954 and 0.930 in the same iterations). Each problem has its own damping and step
 bound (a trust region), so independent problems never couple, and takes one evaluation per iteration;
 converged problems leave the batch.
 """

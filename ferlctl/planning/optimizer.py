@@ -234,7 +234,7 @@ class Planner(Generic[CostT]):
             for i in range(0, len(inner), chunk)
         ]
         x, total, iterations = (torch.cat([part[n] for part in parts]) for n in range(3))
-        best = total.reshape(pairs, runs).argmin(1)
+        best = self._best_runs(flat_start, flat_goal, x, total.reshape(pairs, runs))
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
@@ -254,6 +254,18 @@ class Planner(Generic[CostT]):
             iterations[chosen].numpy(),
             best.numpy(),
         )
+
+    def _best_runs(self, start: torch.Tensor, goal: torch.Tensor, x: torch.Tensor, total: torch.Tensor) -> torch.Tensor:
+        """Each pair's kept run (B,): the cheapest of its runs that hold the table at every waypoint, else the
+        cheapest. A run stopped by the iteration count can end a few mm inside the penalty's margin and below
+        the limit while cheaper than one that holds (1 of 100 pairs planned by default did)."""
+        if total.shape[1] == 1:
+            return torch.zeros(len(total), dtype=torch.long)
+        with torch.no_grad():
+            waypoints = torch.einsum("nk,pkj->pnj", self.upsample, self.knots_of(start, goal, x))
+        holds = torch.as_tensor(self._violation(waypoints) == 0).reshape(total.shape)
+        feasible = torch.where(holds, total, torch.full_like(total, torch.inf)).argmin(1)
+        return torch.where(holds.any(1), feasible, total.argmin(1))
 
     def _check(self, q: np.ndarray, name: str) -> torch.Tensor:
         array = np.asarray(q, dtype=np.float64)

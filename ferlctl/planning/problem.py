@@ -119,8 +119,8 @@ class Solver:
 #: The authors' setting: 50 iterations from the straight line alone.
 AUTHORS = Solver()
 #: ``plan``'s and evaluate-reward's default: the straight line, two lifted starts and three random ones,
-#: each pair keeping its two best after 10 iterations, 70 in all (on 20 pairs of tasks 1 and 3, 0.957 and
-#: 0.942 of the best known improvement over the straight line, against the authors' setting's 0.921 and 0.919).
+#: each pair keeping its two best after 10 iterations, 70 in all (on 20 pairs of tasks 1 and 3, 0.954 and
+#: 0.930 of the best known improvement over the straight line, against the authors' setting's 0.918 and 0.908).
 PLAN = Solver(iterations=70, starts=3, restarts=3, keep=2, cull=10)
 
 

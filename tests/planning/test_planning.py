@@ -99,6 +99,18 @@ def test_every_one_of_100_pairs_beats_the_straight_line_and_holds_the_table(
     assert (plan.objective < plan.straight_objective)[straight_feasible].all()
 
 
+def test_the_default_keeps_a_run_that_holds_the_table(model: RobotModel, tmp_path: Path) -> None:
+    """Under a learned feature, one of these 100 pairs' cheapest run ended 1.7 mm below the table when its 70
+    iterations ran out (the penalty's margin is 1 cm); a run of the pair that holds the table is kept instead."""
+    feature = make_feature(tmp_path / "laptop", 0, epochs=30)
+    reward = make_reward([make_term("coffee", 0), make_term("table", 10), make_term(str(feature), 10)])
+    pairs = generate_pairs(model, 100, seed=0)
+    plan = reward_planner(reward, OBJECTS, model=model).plan(pairs.starts, pairs.goals, PLAN)
+    z = ee_z(model, plan.waypoints)
+    assert (z >= TABLE_LIMIT).all(), (z.min(), np.flatnonzero((z < TABLE_LIMIT).any(1)))
+    assert (plan.violation == 0).all()
+
+
 @pytest.mark.slow
 def test_restarts_reach_99_percent_of_a_long_many_restart_reference(model: RobotModel) -> None:
     reward = make_reward([make_term(f, w) for f, w in TASK])
