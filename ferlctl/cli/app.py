@@ -6,6 +6,8 @@ registers them here. Heavy imports happen inside the commands, so ``ferlctl --he
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -161,4 +163,11 @@ def _stopped(stop: KeyboardInterrupt) -> NoReturn:
 
     terminated = isinstance(stop, Terminated)
     display.error(f"{'terminated' if terminated else 'interrupted'}; nothing was written")
-    sys.exit(128 + (signal.SIGTERM if terminated else signal.SIGINT))
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed or broken pipe has nothing left to take
+            stream.flush()
+    # Not sys.exit: when the signal lands inside an exec() of source text (dataclasses and rosbags' type store
+    # generate code that way), CPython 3.11 remembers the interrupt as unhandled and, at the end of
+    # finalisation, kills the process with SIGINT instead of exiting with this status (seen in CI). Everything
+    # that had to be undone was undone while the interrupt unwound the command.
+    os._exit(128 + (signal.SIGTERM if terminated else signal.SIGINT))

@@ -276,3 +276,23 @@ def test_ingest_ends_on_a_signal_mid_read_with_nothing_written(
     assert err.strip() == f"error: {word}; nothing was written"
     assert sorted(os.listdir(output.parent)) == []
     assert len(os.listdir(recordings)) == 1000  # the inputs untouched
+
+
+@pytest.mark.parametrize(
+    ("stop", "code", "word"), [("KeyboardInterrupt", 130, "interrupted"), ("cli.Terminated", 143, "terminated")]
+)
+def test_a_signal_inside_generated_code_still_ends_with_the_shells_status(
+    tmp_path: Path, stop: str, code: int, word: str
+) -> None:
+    """A Ctrl-C that lands in an exec() of source text (dataclasses and rosbags' type store generate code so)
+    made CPython 3.11 kill a ``python -m`` process by SIGINT at exit, after our one line and whatever status
+    it exited with (seen in CI: -2 instead of 130). The command here is one such exec, run as ``-m ferlctl`` is."""
+    (tmp_path / "interrupted_run.py").write_text(
+        f"import ferlctl.cli.app as cli\ncli.app = lambda: exec('raise {stop}', {{'cli': cli}})\ncli.main()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    done = subprocess.run(
+        [sys.executable, "-m", "interrupted_run"], capture_output=True, text=True, check=False, timeout=120, env=env
+    )
+    assert done.returncode == code, done.stderr
+    assert done.stderr.strip() == f"error: {word}; nothing was written"
