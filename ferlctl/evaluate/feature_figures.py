@@ -43,7 +43,7 @@ def members_figure(scene: MapScene, groups: dict[int, list[FeatureResult]]) -> s
 
     The panels share one extent, so only the outer ones carry ticks, and the grid is laid out once in inches
     (no constrained layout, no tight bounding box): a 100-member figure drew in 14 s, most of it laying out
-    and measuring 2,000 tick labels, now in about 2 s."""
+    and measuring 2,000 tick labels, now in about 4 s."""
     plt = pyplot()
     rows = [(n, ms[i : i + MEMBER_COLUMNS]) for n, ms in groups.items() for i in range(0, len(ms), MEMBER_COLUMNS)]
     columns = min(MEMBER_COLUMNS, max(len(members) for _, members in rows))

@@ -234,14 +234,16 @@ class Planner(Generic[CostT]):
             for i in range(0, len(inner), chunk)
         ]
         x, total, iterations = (torch.cat([part[n] for part in parts]) for n in range(3))
-        best = self._best_runs(flat_start, flat_goal, x, total.reshape(pairs, runs))
+        with torch.no_grad():
+            every = torch.einsum("nk,pkj->pnj", self.upsample, self.knots_of(flat_start, flat_goal, x))
+        violations = self._violation(every)  # of every run: a pair keeps one that holds the table
+        best = self._best_runs(total.reshape(pairs, runs), torch.as_tensor(violations == 0).reshape(pairs, runs))
         chosen = torch.arange(pairs) * runs + best
         knots = self.knots_of(start, goal, x[chosen])
         with torch.no_grad():
             cost, penalty = self.objective(knots, group, own)
             straight_cost, straight_penalty = self.objective(straight, group, own)
-            waypoints = torch.einsum("nk,pkj->pnj", self.upsample, knots)
-            violation = self._violation(waypoints)
+        waypoints, violation = every[chosen], violations[chosen.numpy()]
         return PlanResult(
             knots.detach().numpy().astype(np.float64),
             waypoints.numpy().astype(np.float64),
@@ -255,15 +257,12 @@ class Planner(Generic[CostT]):
             best.numpy(),
         )
 
-    def _best_runs(self, start: torch.Tensor, goal: torch.Tensor, x: torch.Tensor, total: torch.Tensor) -> torch.Tensor:
-        """Each pair's kept run (B,): the cheapest of its runs that hold the table at every waypoint, else the
-        cheapest. A run stopped by the iteration count can end a few mm inside the penalty's margin and below
-        the limit while cheaper than one that holds (1 of 100 pairs planned by default did)."""
-        if total.shape[1] == 1:
-            return torch.zeros(len(total), dtype=torch.long)
-        with torch.no_grad():
-            waypoints = torch.einsum("nk,pkj->pnj", self.upsample, self.knots_of(start, goal, x))
-        holds = torch.as_tensor(self._violation(waypoints) == 0).reshape(total.shape)
+    @staticmethod
+    def _best_runs(total: torch.Tensor, holds: torch.Tensor) -> torch.Tensor:
+        """Each pair's kept run (B,) from its runs' totals and whether they hold the table (B, R): the cheapest
+        that holds, else the cheapest. A run stopped by the iteration count can end a few mm inside the
+        penalty's margin and below the limit while cheaper than one that holds (1 of 100 pairs planned by
+        default did)."""
         feasible = torch.where(holds, total, torch.full_like(total, torch.inf)).argmin(1)
         return torch.where(holds.any(1), feasible, total.argmin(1))
 
