@@ -268,8 +268,7 @@ class RawStateBuilder:
     def __call__(self, q: torch.Tensor, objects: torch.Tensor | None = None) -> torch.Tensor:
         """Raw states; ``objects`` is (O, 3) for one scene or (B, O, 3) per state."""
         batch = q.shape[0]
-        rotations, positions = self.model.frames(q, self.layout.frames)
-        parts = [q, rotations.reshape(batch, -1), positions.reshape(batch, -1)]
+        parts = [self.model.state_columns(q, self.layout.frames)]
         if self.layout.objects:
             if objects is None:
                 msg = f"the raw state needs positions of {', '.join(self.layout.objects)}"

@@ -7,9 +7,14 @@ gives the frame tree (BFS order, parents, joint types, joint order). Two things 
 * exact origins: pytorch-kinematics converts URDF origins to float32 before building transforms,
   so its float64 path is only ~1e-6 accurate; we rebuild every static offset in float64 from our
   own parse;
-* speed: frames are composed as rotation (3x3) and position parts, one GEMM of the whole batch per
-  frame plus a cos/sin column mix for a revolute joint, instead of 4x4 matmuls per frame. The
-  result equals ``chain.forward_kinematics_tensor`` (checked in the tests) and is differentiable.
+* speed: frames are composed as rotation (3x3) and position parts, component by component over the
+  whole batch (each column of a rotation one row of length 3B), so a frame is one small GEMM plus a
+  cos/sin column mix for a revolute joint, instead of 4x4 matmuls per frame. The result equals
+  ``chain.forward_kinematics_tensor`` (checked in the tests) and is differentiable. The raw state's
+  columns (:meth:`RobotModel.state_columns`) get their gradient from the geometric Jacobian: the
+  transpose of each joint's twist applied to the wrench the output gradients exert on the frames it
+  moves (:class:`_StateColumns`), a dozen batched kernels instead of autograd replaying every frame
+  (the planner's backward pass).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 from ferlctl.errors import KinematicsError, UsageError
 from ferlctl.inputs import read_user_text
@@ -152,6 +158,12 @@ class RobotModel:
             self.notes.append(f"{source}: mimic joints {', '.join(mimic)} are read as independent joint angles")
         self._constants: dict[torch.dtype, list[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]]]
         self._constants = {}
+        #: The frame each joint moves (its child link), in joint order.
+        self._joint_frames = tuple(
+            next(i for i, f in enumerate(self._frames) if f.kind != _FIXED and f.joint == j)
+            for j in range(len(self.joint_names))
+        )
+        self._adjoints: dict[tuple[tuple[int, ...], torch.dtype], tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     @classmethod
     def load(
@@ -200,37 +212,131 @@ class RobotModel:
 
     def frames(self, q: torch.Tensor, names: Sequence[str] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Rotations (B, F, 3, 3) and positions (B, F, 3) of the named frames (default: raw-state frames)."""
+        wanted = self._wanted(q, names)
+        rotations, positions = self._compose(q)
+        rotation = torch.stack([rotations[i] for i in wanted]).reshape(len(wanted), 3, 3, -1)
+        return rotation.permute(3, 0, 2, 1), torch.stack([positions[i] for i in wanted]).permute(2, 0, 1)
+
+    def state_columns(self, q: torch.Tensor, names: Sequence[str]) -> torch.Tensor:
+        """(B, J + 12 F): the joint angles, then the named frames' rotations (row-major) and positions, as the
+        raw state lays them out; differentiable in ``q`` by the geometric Jacobian."""
+        wanted = self._wanted(q, names)
+        if q.requires_grad and torch.is_grad_enabled():
+            columns: torch.Tensor = _StateColumns.apply(q, self, wanted)
+            return columns
+        return self._columns(q, wanted)[0].T.contiguous()
+
+    def _wanted(self, q: torch.Tensor, names: Sequence[str] | None) -> tuple[int, ...]:
         if q.ndim != 2 or q.shape[1] != len(self.joint_names):
             msg = f"expected joint angles of shape (B, {len(self.joint_names)}), got {tuple(q.shape)}"
             raise KinematicsError(msg)
-        rotations, positions = self._compose(q)
         index = {f.name: i for i, f in enumerate(self._frames)}
-        wanted = [index[n] for n in (names or self.frame_names)]
-        return torch.stack([rotations[i] for i in wanted], 1), torch.stack([positions[i] for i in wanted], 1)
+        return tuple(index[n] for n in (names or self.frame_names))
+
+    def _columns(
+        self, q: torch.Tensor, wanted: tuple[int, ...]
+    ) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor], torch.Tensor, torch.Tensor]:
+        """The state columns component-major (J + 12 F, B), every frame's rotation and position, and the wanted
+        frames' stacked (F, 3, 3, B) and (F, 3, B)."""
+        rotations, positions = self._compose(q)
+        frames, batch = len(wanted), q.shape[0]
+        rotation = torch.stack([rotations[i] for i in wanted]).reshape(frames, 3, 3, batch)
+        position = torch.stack([positions[i] for i in wanted])
+        rows = rotation.transpose(1, 2).reshape(9 * frames, batch)
+        columns = torch.cat([q.T, rows, position.reshape(3 * frames, batch)])
+        return columns, rotations, positions, rotation, position
 
     def _compose(self, q: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """World rotation and position of every frame, parents before children (pk's BFS order)."""
+        """World rotation and position of every frame, parents before children (pk's BFS order), component-major:
+        a rotation is (3, 3B) with element [c, r * B + b] its column c, row r, of state b; a position (3, B).
+        Products with a frame's fixed offsets are then one small GEMM over the whole batch."""
         batch = q.shape[0]
+        angles = q.T
+        cos, sin = torch.cos(angles).repeat(1, 3), torch.sin(angles).repeat(1, 3)  # (J, 3B), as a column's rows
         rotations: list[torch.Tensor] = []
         positions: list[torch.Tensor] = []
         for frame, (rot, trans, basis_t, axis) in zip(self._frames, self._tensors(q.dtype), strict=True):
             if frame.parent < 0:
-                rotation = rot.expand(batch, 3, 3)
-                position = trans.expand(batch, 3)
+                rotation = rot.T.reshape(3, 3, 1).expand(3, 3, batch).reshape(3, 3 * batch)
+                position = trans.reshape(3, 1).expand(3, batch)
             else:
                 parent_rot, parent_pos = rotations[frame.parent], positions[frame.parent]
-                rotation = (parent_rot.reshape(-1, 3) @ rot).reshape(batch, 3, 3)
-                position = parent_pos + (parent_rot.reshape(-1, 3) @ trans).reshape(batch, 3)
+                rotation = rot.T @ parent_rot
+                position = parent_pos + (trans @ parent_rot).reshape(3, batch)
             if frame.kind == _REVOLUTE:
-                angle = q[:, frame.joint].unsqueeze(1)
-                c, s = torch.cos(angle), torch.sin(angle)
-                x, y = rotation[:, :, 0], rotation[:, :, 1]
-                rotation = torch.stack([c * x + s * y, c * y - s * x, rotation[:, :, 2]], dim=2)
+                c, s = cos[frame.joint], sin[frame.joint]
+                x, y = rotation[0], rotation[1]
+                rotation = torch.stack([c * x + s * y, c * y - s * x, rotation[2]])
                 if basis_t is not None:
-                    rotation = (rotation.reshape(-1, 3) @ basis_t).reshape(batch, 3, 3)
+                    rotation = basis_t.T @ rotation
             elif frame.kind == _PRISMATIC:
-                offset = (rotation.reshape(-1, 3) @ axis).reshape(batch, 3)
-                position = position + offset * q[:, frame.joint].unsqueeze(1)
+                position = position + (axis @ rotation).reshape(3, batch) * angles[frame.joint]
             rotations.append(rotation)
             positions.append(position)
         return rotations, positions
+
+    def _adjoint(self, wanted: tuple[int, ...], dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """What the gradient of frames ``wanted`` needs: which of them each joint moves (J, F), the joints' axes
+        in their own frames (J, 3, 1, 1) and which joints turn rather than slide (J, 1, 1)."""
+        if (wanted, dtype) not in self._adjoints:
+
+            def lineage(i: int) -> set[int]:
+                return {i} | (lineage(self._frames[i].parent) if self._frames[i].parent >= 0 else set())
+
+            moved = [[float(joint in lineage(w)) for w in wanted] for joint in self._joint_frames]
+            axes = [self._frames[i].axis / np.linalg.norm(self._frames[i].axis) for i in self._joint_frames]
+            turns = [self._frames[i].kind == _REVOLUTE for i in self._joint_frames]
+            self._adjoints[wanted, dtype] = (
+                torch.tensor(moved, dtype=dtype).reshape(len(self._joint_frames), len(wanted)),
+                torch.tensor(np.asarray(axes), dtype=dtype).reshape(-1, 3, 1, 1),
+                torch.tensor(turns, dtype=torch.bool).reshape(-1, 1, 1),
+            )
+        return self._adjoints[wanted, dtype]
+
+
+def _cross(a: torch.Tensor, b: torch.Tensor, dim: int) -> torch.Tensor:
+    """a x b along ``dim`` (of size 3), component by component (linalg.cross is slow on short strided axes)."""
+    a0, a1, a2 = a.unbind(dim)
+    b0, b1, b2 = b.unbind(dim)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim)
+
+
+class _StateColumns(torch.autograd.Function):
+    """The raw state's robot columns, differentiable in the joint angles by the geometric Jacobian.
+
+    A frame's output gradients (gp for its position p, gR for its rotation R) exert a force gp and a
+    torque p x gp + sum_c R[:, c] x gR[:, c] about the origin. A revolute joint with world axis a through
+    o turns every frame below it, so its angle's gradient is a . (torque - o x force) summed over those
+    frames; a prismatic joint's is a . force. One (J, F) product sums each joint's frames.
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: Any, q: torch.Tensor, model: RobotModel, wanted: tuple[int, ...]
+    ) -> torch.Tensor:
+        columns, rotations, positions, rotation, position = model._columns(q, wanted)
+        joints = model._joint_frames
+        if joints != wanted:
+            rotation_j = torch.stack([rotations[i] for i in joints]).reshape(len(joints), 3, 3, -1)
+            position_j = torch.stack([positions[i] for i in joints])
+        else:
+            rotation_j, position_j = rotation, position
+        ctx.save_for_backward(rotation, position, rotation_j, position_j)
+        ctx.adjoint = model._adjoint(wanted, q.dtype)
+        return columns.T.contiguous()
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:  # type: ignore[override]
+        rotation, position, joint_rotation, joint_position = ctx.saved_tensors  # (F, c, r, B), (F, 3, B), joints'
+        moved, axes, turns = ctx.adjoint
+        joints, frames, batch = len(moved), len(rotation), grad.shape[0]
+        g = grad.T.contiguous()
+        grad_rotation = g[joints : joints + 9 * frames].reshape(frames, 3, 3, batch).transpose(1, 2)
+        grad_position = g[joints + 9 * frames :].reshape(frames, 3, batch)
+        torque = _cross(position, grad_position, 1) + _cross(rotation, grad_rotation, 2).sum(1)
+        force = (moved @ grad_position.reshape(frames, -1)).reshape(joints, 3, batch)
+        torque = (moved @ torque.reshape(frames, -1)).reshape(joints, 3, batch)
+        axis = (joint_rotation * axes).sum(1)
+        moment = torch.where(turns, torque - _cross(joint_position, force, 1), force)
+        return ((axis * moment).sum(1) + g[:joints]).T, None, None

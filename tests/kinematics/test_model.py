@@ -66,6 +66,30 @@ def test_raw_state_is_differentiable() -> None:
     assert torch.autograd.gradcheck(lambda x: builder(x, objects), (q,))
 
 
+@pytest.mark.parametrize("urdf", ["jaco2", "toy"])
+def test_the_jacobian_gradient_equals_autograd_through_the_frames(tmp_path: Path, urdf: str) -> None:
+    # the raw state's gradient comes from the geometric Jacobian (revolute and, on the toy, prismatic joints,
+    # and a fixed tool frame below them); autograd through the composed frames is the reference
+    if urdf == "toy":
+        path = tmp_path / "toy.urdf"
+        path.write_text(TOY_URDF)
+        model = RobotModel.load(urdf=path, ee="tool")
+    else:
+        model = RobotModel.load()
+    generator = torch.Generator().manual_seed(1)
+    q = torch.rand(64, len(model.joint_names), dtype=torch.float64, generator=generator) * 6 - 3
+    builder = RawStateBuilder(model, [])
+    weights = torch.randn(64, len(builder.layout.columns), dtype=torch.float64, generator=generator)
+    mine = q.clone().requires_grad_(True)
+    (gradient,) = torch.autograd.grad((builder(mine) * weights).sum(), mine)
+    reference = q.clone().requires_grad_(True)
+    rotations, positions = model.frames(reference, builder.layout.frames)
+    state = torch.cat([reference, rotations.reshape(64, -1), positions.reshape(64, -1)], 1)
+    assert torch.equal(state, builder(q))
+    (expected,) = torch.autograd.grad((state * weights).sum(), reference)
+    torch.testing.assert_close(gradient, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_jaco2_layout_is_the_recorded_97_columns() -> None:
     layout = RawStateBuilder(RobotModel.load(), ["human", "laptop"]).layout
     columns = layout.columns

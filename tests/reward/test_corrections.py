@@ -93,7 +93,8 @@ def test_beta_hat_with_the_true_and_the_authors_gradient(setting: tuple[Planner,
     tau = torch.as_tensor(plan)
     rows = torch.as_tensor(Deformation().rows(np.arange(36) * 0.5, 0.5, 41))
     u = torch.zeros(36, 7, dtype=torch.float64, requires_grad=True)
-    cost = sums(deform(tau, rows, u)) @ torch.tensor([0.0, 10.0, 10.0], dtype=torch.float64)
+    # the person pushes the arm away from the laptop: along the laptop term's gradient, where it is steepest
+    cost = sums(deform(tau, rows, u)) @ torch.tensor([0.0, 0.0, 10.0], dtype=torch.float64)
     (grad,) = torch.autograd.grad(cost.sum(), u)
     best = int(grad.norm(dim=1).argmax())
     push = -12.0 * grad[best] / grad[best].norm()
@@ -103,9 +104,7 @@ def test_beta_hat_with_the_true_and_the_authors_gradient(setting: tuple[Planner,
     np.testing.assert_allclose(true.beta, beta_hat(push.numpy(), true.optimal))
     assert true.beta[2] == true.beta.max()
     assert true.explained  # laptop explains a push away from the laptop
-    # the cup's orientation does not explain a push of the arm's position; the table can (this plan runs low
-    # over it, so the push moves the end effector's height too), less well than the laptop
-    assert true.beta[2] >= 1.0 > true.beta[0]
+    assert true.beta[2] >= 1.0 > true.beta[0]  # the cup's orientation does not explain a push of the arm's position
     assert authors.explained == true.explained
 
 

@@ -94,12 +94,17 @@ def test_irl_writes_a_reward_the_planner_plans_under(tmp_path: Path) -> None:
 
 
 def test_learn_reward_recovers_the_weight_ratio_of_the_demonstrator() -> None:
-    demos = _planned({"table": 10, "laptop": 5}, 6, seed=1)
-    options = WeightOptions(lr=0.5, maxent=MaxEntOptions(iterations=12))
-    learned = learn_weights(demos, ["table", "laptop"], model=MODEL, options=options)
-    weights = learned.reward.weights()
-    assert learned.history.shape == (12, 2)
-    assert weights["table"] / weights["laptop"] == pytest.approx(2.0, rel=0.25)
+    # The ratio passes 2 between iterations 12 and 22 and is still moving at 12 (2.3 or 2.8 as the planner's
+    # float32 gradients round), so it is read at 20; the demonstrator who weighs the laptop more is told apart.
+    options = WeightOptions(lr=0.5, maxent=MaxEntOptions(iterations=20))
+    ratios = []
+    for true in ({"table": 10, "laptop": 5}, {"table": 5, "laptop": 10}):
+        learned = learn_weights(_planned(true, 6, seed=1), ["table", "laptop"], model=MODEL, options=options)
+        assert learned.history.shape == (20, 2)
+        weights = learned.reward.weights()
+        ratios.append(weights["table"] / weights["laptop"])
+    assert ratios[0] == pytest.approx(2.0, rel=0.25)
+    assert ratios[1] < 1.0
 
 
 def test_runs_trained_side_by_side_equal_runs_trained_alone() -> None:
