@@ -10,6 +10,7 @@ import sys
 import time
 
 from benchmarks.table import Row, machine, print_table
+from ferlctl.runtime import keep_freed_memory
 
 SUITES = ["ingest", "kinematics", "learning", "evaluate", "planning", "irl"]
 
@@ -20,6 +21,7 @@ def main() -> None:
     unknown = [n for n in names if n not in SUITES]
     if unknown:
         sys.exit(f"unknown suite(s) {', '.join(unknown)}; choose from {', '.join(SUITES)}")
+    keep_freed_memory()  # as the CLI does: every figure and its baseline under the same allocator
     print(f"before: {machine()}", flush=True)
     rows: list[Row] = []
     for name in names:

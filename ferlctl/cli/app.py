@@ -127,7 +127,9 @@ def _terminate(signum: int, _frame: object) -> None:
 def main() -> None:
     """Console entry point: user errors become one line on stderr and a non-zero exit code."""
     from ferlctl.cli import display
+    from ferlctl.runtime import keep_freed_memory
 
+    keep_freed_memory()
     if signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:  # an ignored signal (nohup, a batch) stays so
         signal.signal(signal.SIGTERM, _terminate)
     try:

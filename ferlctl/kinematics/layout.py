@@ -264,6 +264,15 @@ class RawStateBuilder:
             raise KinematicsError(msg)
         self.model = model
         self.layout = StateLayout(tuple(model.joint_names), tuple(model.frame_names), tuple(objects), model.ee_frame)
+        frames, axes, turns = model.joint_axes()
+        columns = {c: i for i, c in enumerate(self.layout.columns)}
+        self._joint_rotations = torch.tensor(
+            [[columns[f"{f}.r{r}{c}"] for r in range(3) for c in range(3)] for f in frames]
+        )
+        self._joint_origins = torch.tensor([[columns[f"{f}.{a}"] for a in _AXES] for f in frames])
+        self._ee_position = torch.tensor([columns[f"{model.ee_frame}.{a}"] for a in _AXES])
+        self._axes = torch.as_tensor(axes)
+        self._turns = torch.as_tensor(turns)
 
     def __call__(self, q: torch.Tensor, objects: torch.Tensor | None = None) -> torch.Tensor:
         """Raw states; ``objects`` is (O, 3) for one scene or (B, O, 3) per state."""
@@ -276,6 +285,17 @@ class RawStateBuilder:
             objects = objects.to(q.dtype)
             parts.append(objects.reshape(1, -1).expand(batch, -1) if objects.ndim == 2 else objects.reshape(batch, -1))
         return torch.cat(parts, dim=1)
+
+    def height_gradient(self, states: torch.Tensor) -> torch.Tensor:
+        """d(end effector's z)/dq (..., J) read off raw states (..., D), without autograd: for a revolute joint the
+        z of its world axis crossed with the arm from the joint to the end effector, for a prismatic one the z
+        of its axis (the table penalty's Gauss-Newton rows)."""
+        lead = states.shape[:-1]
+        rotation = states[..., self._joint_rotations].reshape(*lead, -1, 3, 3)
+        axis = (rotation * self._axes.to(states.dtype).unsqueeze(1)).sum(-1)  # (..., J, 3) in the base frame
+        arm = states[..., self._ee_position].unsqueeze(-2) - states[..., self._joint_origins]
+        turning = axis[..., 0] * arm[..., 1] - axis[..., 1] * arm[..., 0]
+        return torch.where(self._turns, turning, axis[..., 2])
 
     def build(
         self,

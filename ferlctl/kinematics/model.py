@@ -275,6 +275,13 @@ class RobotModel:
             positions.append(position)
         return rotations, positions
 
+    def joint_axes(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Per joint, in joint order: the frame it moves, its axis in that frame (J, 3), and whether it turns
+        (True) or slides (J,)."""
+        names = [self._frames[i].name for i in self._joint_frames]
+        axes = np.array([self._frames[i].axis / np.linalg.norm(self._frames[i].axis) for i in self._joint_frames])
+        return names, axes.reshape(-1, 3), np.array([self._frames[i].kind == _REVOLUTE for i in self._joint_frames])
+
     def _adjoint(self, wanted: tuple[int, ...], dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """What the gradient of frames ``wanted`` needs: which of them each joint moves (J, F), the joints' axes
         in their own frames (J, 3, 1, 1) and which joints turn rather than slide (J, 1, 1)."""
@@ -284,12 +291,11 @@ class RobotModel:
                 return {i} | (lineage(self._frames[i].parent) if self._frames[i].parent >= 0 else set())
 
             moved = [[float(joint in lineage(w)) for w in wanted] for joint in self._joint_frames]
-            axes = [self._frames[i].axis / np.linalg.norm(self._frames[i].axis) for i in self._joint_frames]
-            turns = [self._frames[i].kind == _REVOLUTE for i in self._joint_frames]
+            _, axes, turns = self.joint_axes()
             self._adjoints[wanted, dtype] = (
                 torch.tensor(moved, dtype=dtype).reshape(len(self._joint_frames), len(wanted)),
-                torch.tensor(np.asarray(axes), dtype=dtype).reshape(-1, 3, 1, 1),
-                torch.tensor(turns, dtype=torch.bool).reshape(-1, 1, 1),
+                torch.tensor(axes, dtype=dtype).reshape(-1, 3, 1, 1),
+                torch.tensor(turns).reshape(-1, 1, 1),
             )
         return self._adjoints[wanted, dtype]
 
@@ -332,11 +338,21 @@ class _StateColumns(torch.autograd.Function):
         moved, axes, turns = ctx.adjoint
         joints, frames, batch = len(moved), len(rotation), grad.shape[0]
         g = grad.T.contiguous()
-        grad_rotation = g[joints : joints + 9 * frames].reshape(frames, 3, 3, batch).transpose(1, 2)
-        grad_position = g[joints + 9 * frames :].reshape(frames, 3, batch)
-        torque = _cross(position, grad_position, 1) + _cross(rotation, grad_rotation, 2).sum(1)
-        force = (moved @ grad_position.reshape(frames, -1)).reshape(joints, 3, batch)
-        torque = (moved @ torque.reshape(frames, -1)).reshape(joints, 3, batch)
-        axis = (joint_rotation * axes).sum(1)
+        # A cost reads few frames' rotations (often only the end effector's) and the table penalty one height:
+        # only the frames with a non-zero gradient are worked on (amax and amin: the fastest test of a row).
+        nonzero = (g.amax(1) != 0) | (g.amin(1) != 0)
+        turned = nonzero[joints : joints + 9 * frames].reshape(frames, 9).any(1).nonzero().flatten()
+        pushed = nonzero[joints + 9 * frames :].reshape(frames, 3).any(1).nonzero().flatten()
+        torque = g.new_zeros(joints, 3 * batch)
+        if len(turned):
+            grad_rotation = g[joints : joints + 9 * frames].reshape(frames, 3, 3, batch)[turned].transpose(1, 2)
+            torque += moved[:, turned] @ _cross(rotation[turned], grad_rotation, 2).sum(1).reshape(len(turned), -1)
+        force = g.new_zeros(joints, 3, batch)
+        if len(pushed):
+            grad_position = g[joints + 9 * frames :].reshape(frames, 3, batch)[pushed]
+            torque += moved[:, pushed] @ _cross(position[pushed], grad_position, 1).reshape(len(pushed), -1)
+            force = (moved[:, pushed] @ grad_position.reshape(len(pushed), -1)).reshape(joints, 3, batch)
+        torque = torque.reshape(joints, 3, batch)
         moment = torch.where(turns, torque - _cross(joint_position, force, 1), force)
-        return ((axis * moment).sum(1) + g[:joints]).T, None, None
+        axis = (joint_rotation * axes).sum(1)
+        return (g[:joints] + (axis * moment).sum(1)).T, None, None

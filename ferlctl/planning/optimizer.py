@@ -129,7 +129,8 @@ class Planner(Generic[CostT]):
         groups: torch.Tensor | None = None,
         weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Cost, penalty, the evaluated points (P, M, J) and how far each waypoint is inside the margin."""
+        """Cost, penalty, the raw states of the evaluated points (P, M, D; detached) and how far each waypoint is
+        inside the margin."""
         p, k, j = knots.shape
         segment = knots[:, 1:] - knots[:, :-1]
         squared = (segment * segment).sum(-1)
@@ -151,7 +152,7 @@ class Planner(Generic[CostT]):
             z = states[:, self.waypoint_rows, self.z_column]
             below = torch.clamp(self.problem.table_limit + self.problem.table_margin - z, min=0.0)
             penalty = weight * (below * below).sum(1)
-        return cost, penalty, points, below
+        return cost, penalty, states.detach(), below
 
     def knots_of(self, starts: torch.Tensor, goals: torch.Tensor, inner: torch.Tensor) -> torch.Tensor:
         """(P, K, J) knots from fixed ends (P, J) and the free inner knots flattened (P, (K-2) * J)."""
@@ -353,14 +354,17 @@ class Planner(Generic[CostT]):
                 knots = self.knots_of(start[rows], goal[rows], x)
                 mine = None if group is None else group[rows]
                 own = None if weights is None else weights[rows]
-                cost, penalty, points, below = self._parts(knots, weight, mine, own)
+                cost, penalty, states, below = self._parts(knots, weight, mine, own)
                 total = cost + penalty
-                (grad,) = torch.autograd.grad(total.sum(), x, retain_graph=below.numel() > 0)
-                known = efficiency.new_zeros(len(rows), *efficiency.shape)
-                if below.numel() and bool((below > 0).any()):
-                    (dz,) = torch.autograd.grad(below.sum(), points)
-                    rows_j = torch.einsum("nk,pnj->pnkj", inner_weights, dz[:, self.waypoint_rows]).flatten(2)
-                    known = known + 2.0 * weight * rows_j.transpose(1, 2) @ rows_j
+                (grad,) = torch.autograd.grad(total.sum(), x)
+            known = efficiency.new_zeros(len(rows), *efficiency.shape)
+            inside = torch.nonzero(below > 0)  # (problem, waypoint) inside the margin: their Gauss-Newton rows
+            if len(inside):
+                dz = below.new_zeros(*below.shape, self.joints)
+                points = inside[:, 0] * len(self.mix) + self.waypoint_rows[inside[:, 1]]
+                dz[inside[:, 0], inside[:, 1]] = self.builder.height_gradient(states.flatten(0, 1)[points])
+                rows_j = torch.einsum("nk,pnj->pnkj", inner_weights, dz).flatten(2)
+                known = known + 2.0 * weight * rows_j.transpose(1, 2) @ rows_j
             return total.detach().double(), grad.double(), known.double()
 
         x, f, iterations = batched_structured_bfgs(fun, inner.double(), solver, runs, efficiency.double())

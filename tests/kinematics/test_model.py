@@ -79,15 +79,23 @@ def test_the_jacobian_gradient_equals_autograd_through_the_frames(tmp_path: Path
     generator = torch.Generator().manual_seed(1)
     q = torch.rand(64, len(model.joint_names), dtype=torch.float64, generator=generator) * 6 - 3
     builder = RawStateBuilder(model, [])
-    weights = torch.randn(64, len(builder.layout.columns), dtype=torch.float64, generator=generator)
-    mine = q.clone().requires_grad_(True)
-    (gradient,) = torch.autograd.grad((builder(mine) * weights).sum(), mine)
+    columns = builder.layout.columns
+    weights = torch.randn(64, len(columns), dtype=torch.float64, generator=generator)
     reference = q.clone().requires_grad_(True)
     rotations, positions = model.frames(reference, builder.layout.frames)
     state = torch.cat([reference, rotations.reshape(64, -1), positions.reshape(64, -1)], 1)
     assert torch.equal(state, builder(q))
-    (expected,) = torch.autograd.grad((state * weights).sum(), reference)
-    torch.testing.assert_close(gradient, expected, rtol=1e-12, atol=1e-12)
+    ee = model.ee_frame
+    # every column; the end effector's rotation alone (a cup's orientation); its height alone (the table);
+    # the angles alone (the backward pass skips the frames whose gradient is zero)
+    for read in (columns, [c for c in columns if c.startswith(f"{ee}.r")], [f"{ee}.z"], model.joint_names):
+        mask = torch.tensor([c in read for c in columns], dtype=torch.float64)
+        mine = q.clone().requires_grad_(True)
+        (gradient,) = torch.autograd.grad((builder(mine) * weights * mask).sum(), mine)
+        (expected,) = torch.autograd.grad((state * weights * mask).sum(), reference, retain_graph=True)
+        torch.testing.assert_close(gradient, expected, rtol=1e-12, atol=1e-12)
+    (height,) = torch.autograd.grad(positions[:, builder.layout.frames.index(ee), 2].sum(), reference)
+    torch.testing.assert_close(builder.height_gradient(state.detach()), height, rtol=1e-12, atol=1e-12)
 
 
 def test_jaco2_layout_is_the_recorded_97_columns() -> None:
