@@ -25,6 +25,7 @@ from ferlctl.errors import UsageError
 from ferlctl.kinematics.layout import RawStateBuilder
 from ferlctl.planning.problem import Solver, straight_line
 from ferlctl.progress import SILENT
+from ferlctl.reward.adam import Adam
 from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.irl_network import IrlCost, IrlNetwork, known_terms, write_irl
 from ferlctl.reward.terms import REWARD_FILE, Term, make_reward, write_reward
@@ -203,9 +204,7 @@ def maxent_loop(
     return losses
 
 
-def maxent_step(
-    cost: torch.nn.Module, optimiser: torch.optim.Optimizer, demo: torch.Tensor, sampled: torch.Tensor
-) -> float:
+def maxent_step(cost: torch.nn.Module, optimiser: Adam, demo: torch.Tensor, sampled: torch.Tensor) -> float:
     """One step on ``sum_t C(demo_t) - mean_s sum_t C(sampled_st)`` for a demonstration's states (N, D) and
     its induced samples' (S, N, D): lowers the cost along the demonstration, raises it along the samples."""
     values = cost(torch.cat([demo, sampled.reshape(-1, sampled.shape[-1])]))
@@ -290,9 +289,7 @@ def deep_maxent_irl_runs(
         make_reward([term]), objects, model=model, modules={IRL_TERM: GroupedCost(costs)}, members=len(runs)
     )
     demo_states = [states_of(builder, objects, run.demos.waypoints, planner.dtype) for run in runs]
-    optimisers = [
-        torch.optim.Adam(cost.network.parameters(), lr=options.lr, weight_decay=options.weight_decay) for cost in costs
-    ]
+    optimisers = [Adam(cost.network.parameters(), lr=options.lr, weight_decay=options.weight_decay) for cost in costs]
 
     def update(run: int, pair: int, sampled: torch.Tensor) -> float:
         return maxent_step(costs[run], optimisers[run], demo_states[run][pair], sampled)

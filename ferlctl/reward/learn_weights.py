@@ -19,6 +19,7 @@ import torch
 
 from ferlctl.errors import UsageError
 from ferlctl.progress import SILENT
+from ferlctl.reward.adam import Adam
 from ferlctl.reward.cost import reward_planner
 from ferlctl.reward.irl import MaxEntOptions, Run, maxent_loop, shared_objects, states_of
 from ferlctl.reward.terms import EFFICIENCY, Reward, make_reward, make_term
@@ -87,7 +88,7 @@ def learn_weights_runs(
     objects = shared_objects(runs)
     planner = reward_planner(make_reward(terms), objects, model=model, members=len(runs))
     thetas = [torch.nn.Parameter(planner.cost.state_weights.clone()) for _ in runs]
-    optimisers = [torch.optim.Adam([theta], lr=options.lr) for theta in thetas]
+    optimisers = [Adam([theta], lr=options.lr) for theta in thetas]
     demo_sums = []
     with torch.no_grad():
         for run in runs:
