@@ -213,9 +213,8 @@ class RobotModel:
     def frames(self, q: torch.Tensor, names: Sequence[str] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Rotations (B, F, 3, 3) and positions (B, F, 3) of the named frames (default: raw-state frames)."""
         wanted = self._wanted(q, names)
-        rotations, positions = self._compose(q)
-        rotation = torch.stack([rotations[i] for i in wanted]).reshape(len(wanted), 3, 3, -1)
-        return rotation.permute(3, 0, 2, 1), torch.stack([positions[i] for i in wanted]).permute(2, 0, 1)
+        rotation, position = _stacked(*self._compose(q), wanted)
+        return rotation.permute(3, 0, 2, 1), position.permute(2, 0, 1)
 
     def state_columns(self, q: torch.Tensor, names: Sequence[str]) -> torch.Tensor:
         """(B, J + 12 F): the joint angles, then the named frames' rotations (row-major) and positions, as the
@@ -240,8 +239,7 @@ class RobotModel:
         frames' stacked (F, 3, 3, B) and (F, 3, B)."""
         rotations, positions = self._compose(q)
         frames, batch = len(wanted), q.shape[0]
-        rotation = torch.stack([rotations[i] for i in wanted]).reshape(frames, 3, 3, batch)
-        position = torch.stack([positions[i] for i in wanted])
+        rotation, position = _stacked(rotations, positions, wanted)
         rows = rotation.transpose(1, 2).reshape(9 * frames, batch)
         columns = torch.cat([q.T, rows, position.reshape(3 * frames, batch)])
         return columns, rotations, positions, rotation, position
@@ -300,6 +298,14 @@ class RobotModel:
         return self._adjoints[wanted, dtype]
 
 
+def _stacked(
+    rotations: list[torch.Tensor], positions: list[torch.Tensor], frames: Sequence[int]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Some frames' component-major rotations (F, c, r, B) and positions (F, 3, B), stacked."""
+    rotation = torch.stack([rotations[i] for i in frames])
+    return rotation.reshape(len(frames), 3, 3, -1), torch.stack([positions[i] for i in frames])
+
+
 def _cross(a: torch.Tensor, b: torch.Tensor, dim: int) -> torch.Tensor:
     """a x b along ``dim`` (of size 3), component by component (linalg.cross is slow on short strided axes)."""
     a0, a1, a2 = a.unbind(dim)
@@ -323,8 +329,7 @@ class _StateColumns(torch.autograd.Function):
         columns, rotations, positions, rotation, position = model._columns(q, wanted)
         joints = model._joint_frames
         if joints != wanted:
-            rotation_j = torch.stack([rotations[i] for i in joints]).reshape(len(joints), 3, 3, -1)
-            position_j = torch.stack([positions[i] for i in joints])
+            rotation_j, position_j = _stacked(rotations, positions, joints)
         else:
             rotation_j, position_j = rotation, position
         ctx.save_for_backward(rotation, position, rotation_j, position_j)

@@ -1,8 +1,8 @@
 """Adam as ``torch.optim.Adam`` computes it on CPU (its single-tensor path, L2 weight decay), number for number.
 
-Constructing any ``torch.optim`` optimiser imports ``torch._dynamo`` (torch 2.x wraps the optimiser's methods
-to keep the compiler out): 1.6 s of CPU in every ``irl`` and ``learn-reward`` process, a tenth of a run.
-The tests compare both optimisers' parameters bit for bit.
+Constructing any ``torch.optim`` optimiser imports ``torch._dynamo`` (1.6 s of CPU per process), and torch 2.x
+wraps every ``step()`` to keep the compiler out; ME-IRL takes about 25,000 small steps a run, which took
+21.4 s with ``torch.optim.Adam`` and take 11.6 s with this one. The tests compare both bit for bit.
 """
 
 from __future__ import annotations
